@@ -18,6 +18,7 @@ from .vehicle import VehicleParams
 
 NODE_FAMILIES = ("lgl", "cgl", "lgr")
 OFFSETS = ("exact", "approximated")
+SPEEDS = ("rigid", "thesis")
 FORMULATIONS = ("spatial", "time")
 DECOMPOSITIONS = ("central", "per_vehicle")
 FORMATION_KINDS = ("triangle", "line", "wedge", "grid", "column")
@@ -169,15 +170,19 @@ class FormationConfig:
 class ReferenceConfig:
     """Reference offsets and speeds (m/s). ``start_speed``: the documented minimum
     speed every craft starts from and V_c brakes to, since the spatial model is
-    singular at rest (spec 5)."""
+    singular at rest (spec 5). ``speed``: ``rigid`` (the slot's speed along the
+    rigid sweep, spec erratum 10) or ``thesis`` (Algorithm 3's u_ref (1 - kappa d),
+    an approximation; ``transition`` m spread its jumps)."""
 
     offset: str = "approximated"
+    speed: str = "rigid"
     u_ref: float = 0.3
     start_speed: float = 0.05
     transition: float = 0.2
 
     def __post_init__(self):
         check_choice("reference.offset", self.offset, OFFSETS)
+        check_choice("reference.speed", self.speed, SPEEDS)
         check_real("reference.u_ref", self.u_ref, positive=True)
         check_real("reference.start_speed", self.start_speed, positive=True)
         check_real("reference.transition", self.transition, positive=True)

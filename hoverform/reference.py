@@ -10,9 +10,16 @@ craft's *own* arc length, so that a whole formation is looked up at once.
 - offset ``exact``: the true projection (kinks where the path switches).
 - offset ``approximated`` (thesis 4-1-1): the exact values at the knots only
   (V_c's switch points and the member's own), C1 cubic in between.
-- speeds (Algorithm 3, corrected): u_r,k = u_c(sigma) (1 - kappa(s_k) d_ref,k),
-  at the same knots, cubic in between; a jump at a knot (a member abreast of
-  V_c entering a curve) is spread over ``transition`` m of V_c's path.
+- speed ``rigid`` (default; spec erratum 10): the slot's own speed
+  u_r,k = u_c(sigma) |dp_k/dsigma| = u_c sqrt((1 - kappa(sigma) b)^2 + (kappa(sigma) a)^2),
+  kappa(sigma) V_c's curvature, tabulated against the member's own arc length
+  s_k(sigma): a craft that rides d_ref(s_k) at u_r(s_k) stays in its slot (the
+  tables are kinematically consistent with the sweep; the jumps at V_c's
+  switch points are kept, not smoothed, since smoothing them moves the slot).
+- speed ``thesis`` (Algorithm 3, corrected, an approximation): u_r,k =
+  u_c(sigma) (1 - kappa(s_k) d_ref,k) at the knots, cubic in between; a jump
+  at a knot is spread over ``transition`` m of V_c's path. Exact only for a
+  member abreast of V_c away from switches.
 V_c's profile u_c ramps from ``start_speed`` to ``u_ref`` on the lead-in runway
 and back down on the lead-out (never to rest: the spatial model is singular at
 zero progress speed, spec 5). Units: m, m/s.
@@ -20,7 +27,7 @@ zero progress speed, spec 5). Units: m, m/s.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -43,6 +50,13 @@ def smoothstep(xk: np.ndarray, yk: np.ndarray, x: np.ndarray) -> np.ndarray:
     h = xk[i + 1] - xk[i]
     t = np.clip((x - xk[i]) / np.where(h > 0, h, 1.0), 0.0, 1.0)
     return yk[i] + (yk[i + 1] - yk[i]) * t * t * (3.0 - 2.0 * t)
+
+
+def slot_speed_ratio(kappa_c, a: float, b: float):
+    """|dp_k/dsigma| of the slot p_k = f(sigma) + Rot(psi_r(sigma)) (a, b), for V_c's
+    curvature kappa_c (1/m): sqrt((1 - kappa_c b)^2 + (kappa_c a)^2), dimensionless."""
+    kappa_c = np.asarray(kappa_c, float)
+    return np.hypot(1.0 - kappa_c * b, kappa_c * a)
 
 
 @dataclass(frozen=True)
@@ -85,7 +99,9 @@ class References:
             pr = path.project(p)
             self.s_of_sigma[k], self.d_of_sigma[k] = pr.s, pr.d
             self.valid[k] = pr.status == OK
-        start = np.searchsorted(sigma, profile.s_start)
+        start = int(np.searchsorted(sigma, profile.s_start - 1e-12))
+        # V_c starts on a table point, so that every member starts exactly in its slot
+        self.profile = profile = replace(profile, s_start=float(sigma[start]))
         bad = ~self.valid[:, start:].all(axis=1)
         if bad.any():
             k = int(np.argmax(bad))
@@ -115,8 +131,11 @@ class References:
             knots = self._knots(sig, sk, sigma_knots)
             d_kn = np.interp(knots, sig, dk)
             s_kn = np.interp(knots, sig, sk)
-            g_sig = 1.0 - path.curvature(np.clip(sk, 0, path.length)) * dk
-            u_sig = self._speed_at_knots(sig, g_sig, u_c, knots, T)
+            if self.cfg.speed == "rigid":
+                u_sig = u_c * slot_speed_ratio(path.curvature(sig), *self.offsets[k])
+            else:
+                g_sig = 1.0 - path.curvature(np.clip(sk, 0, path.length)) * dk
+                u_sig = self._speed_at_knots(sig, g_sig, u_c, knots, T)
             self.d_exact[k] = np.interp(grid[k], sk, dk)
             self.d_approx[k] = smoothstep(s_kn, d_kn, grid[k])
             self.u_r[k] = np.interp(grid[k], sk, u_sig)

@@ -46,11 +46,12 @@ def scaling(**kw) -> ScenarioConfig:
 
 
 def fit(sc: ScenarioConfig, form: Formation) -> ScenarioConfig:
-    """The thesis's U-turn scaled to a formation: radius >= 5 x its lateral extent
-    (so 1 - d kappa >= 0.8), goal 2R + 3 m across; the lead-in holds the whole
+    """The thesis's U-turn scaled to a formation: radius >= 5 x its largest member
+    distance from V_c (so 1 - d kappa >= 0.8, and a column's front member does not
+    cut across the turn), goal 2R + 3 m across; the lead-in holds the whole
     formation plus a 0.5 m runway (every member starts on the straight), the
     lead-out its extent ahead plus 0.5 m."""
-    R = max(sc.radius, 5.0 * form.extent_lateral)
+    R = max(sc.radius, 5.0 * float(form.distances.max()))
     return replace(sc, radius=R, goal=(sc.start[0], sc.start[1] + 2 * R + 3.0, sc.start[2] + np.pi),
                    lead_in=max(sc.lead_in, form.extent_behind + form.extent_ahead + 0.5),
                    lead_out=max(sc.lead_out, form.extent_ahead + 0.5), fit_formation=False)
