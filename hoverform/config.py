@@ -21,6 +21,7 @@ OFFSETS = ("exact", "approximated")
 SPEEDS = ("rigid", "thesis")
 FORMULATIONS = ("spatial", "time")
 DECOMPOSITIONS = ("central", "per_vehicle")
+INPUT_SCALES = ("si", "actuator")
 FORMATION_KINDS = ("triangle", "line", "wedge", "grid", "column")
 INITIAL = ("formation", "line")
 DIRECTIONS = ("back", "forward", "left", "right")
@@ -214,6 +215,8 @@ class MpcConfig:
     K_p: float = 1.0
     sdot_min: float = 0.01
     decomposition: str = "central"
+    collocate_initial: bool = False
+    input_scale: str = "actuator"
 
     def __post_init__(self):
         check_choice("mpc.formulation", self.formulation, FORMULATIONS)
@@ -224,6 +227,8 @@ class MpcConfig:
             check_real("mpc.time_horizon", self.time_horizon, positive=True)
         check_real("mpc.sample_time", self.sample_time, positive=True)
         check_bool("mpc.warm_start", self.warm_start)
+        check_bool("mpc.collocate_initial", self.collocate_initial)
+        check_choice("mpc.input_scale", self.input_scale, INPUT_SCALES)
         for name in ("K_d", "K_u", "K_U", "K_dd", "K_p"):
             check_real(f"mpc.{name}", getattr(self, name), nonneg=True)
         check_real("mpc.sdot_min", self.sdot_min, positive=True)
@@ -238,7 +243,11 @@ class UpdaterConfig:
     repeats over larger formations; a scalar applies to all), ``K1_c`` V_c's.
     ``K2``: a magnitude, signed + for members ahead of V_c and - for members
     behind (0 abreast), or a per-member tuple taken as given (signs checked).
-    ``error``: ``ekc`` (the thesis's E_kc) or ``along_track`` (see updater).
+    ``error``: the shaping error, ``ekc`` (the thesis's E_kc) or ``along_track``
+    (see hoverform.updater); t1 and t2 always act on the vector error.
+    ``slow_shape``: keep the K2 shape term in the slow-down band (a stated
+    departure from line 8 of Algorithm 4). ``factor_min``/``factor_max``
+    (None: unbounded): clip of the speed factors.
     """
 
     enabled: bool = True
@@ -248,6 +257,9 @@ class UpdaterConfig:
     K1: tuple | float = (2.8, 2.9, 3.1)
     K1_c: float = 3.0
     K2: tuple | float = 10.0
+    slow_shape: bool = True
+    factor_min: float = 0.5
+    factor_max: float | None = 1.5
 
     def __post_init__(self):
         check_bool("velocity_updater.enabled", self.enabled)
@@ -268,6 +280,10 @@ class UpdaterConfig:
         for name, k in [("K1", k) for k in np.atleast_1d(self.K1)] + [("K1_c", self.K1_c)]:
             if not 0 < k * self.t2 < 1:
                 raise ConfigError(f"velocity_updater.{name}", float(k), f"K1*t2 must lie in (0, 1) with t2={self.t2}")
+        check_bool("velocity_updater.slow_shape", self.slow_shape)
+        check_real("velocity_updater.factor_min", self.factor_min, nonneg=True, hi=1.0)
+        if self.factor_max is not None:
+            check_real("velocity_updater.factor_max", self.factor_max, lo=1.0)
         if not isinstance(self.K2, tuple) and self.K2 < 0:
             raise ConfigError("velocity_updater.K2", self.K2, "a scalar K2 is a magnitude (>= 0); signs follow the formation")
 

@@ -147,7 +147,9 @@ class SpatialMPC(_MPC):
         kap = self.refs.kappa_at(s_nodes)
         xi0, self.stalled = self.initial_xi(state, coords, kap[:, 0])
         dref = self.refs.d_ref_at(s_nodes)
-        uref = self.refs.u_r_at(s_nodes) * factor[:, None]
+        # speeds are read along each slot's own horizon (see References.slot_s_at)
+        s_slot = self.refs.slot_s_at(coords[0, 0])[:, None] + (s_nodes - coords[:, :1])
+        uref = self.refs.u_r_at(s_slot) * factor[:, None]
         p = self.ocp.params(xi0, kap, dref, uref)
         shifted = self._shifted(s_nodes, H)      # the warm guess, and the fallback plan either way
         if shifted is not None:

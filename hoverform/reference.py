@@ -197,6 +197,18 @@ class References:
         """Reference surge speed (m/s) of each craft at its own arc lengths s."""
         return self._lookup(self.u_r, s, craft)
 
+    def slot_s_at(self, sigma: float) -> np.ndarray:
+        """Own arc length (m) of every craft's slot when V_c is at its arc length sigma (n_craft,).
+
+        The reference speed of a craft is read at its slot, not at its own
+        position: a member behind its slot while V_c accelerates would
+        otherwise be given the slower speed of a point V_c has already passed.
+        """
+        x = np.clip((float(sigma) - self.sigma[0]) / self.grid, 0.0, len(self.sigma) - 1.000001)
+        i = int(x)
+        f = x - i
+        return self.s_of_sigma[:, i] * (1 - f) + self.s_of_sigma[:, i + 1] * f
+
     def kappa_at(self, s, craft=None):
         return self._lookup(self.kappa, s, craft)
 
@@ -211,14 +223,40 @@ class References:
                 for s, d, v in zip(self.s_of_sigma, self.d_of_sigma, self.valid)]
 
 
+BRAKE_SHARE = 0.7   # of the drag-limited deceleration that the braking ramp may ask for
+
+
+def brake_length(cfg: ReferenceConfig, drag_per_m: float | None, speed_ratio: float = 1.0) -> float:
+    """Shortest braking ramp (m) from u_ref to start_speed for a craft that brakes by drag alone.
+
+    With no thrust, du/dt = -(du/m) u, so du/ds = -(du/m) per metre of path at any
+    speed; the ramp's steepest slope, 1.5 (speed_ratio u_ref - u_start) / L for the
+    smoothstep (``speed_ratio``: the fastest member's slot speed over V_c's), may use
+    only BRAKE_SHARE of it. None: no limit.
+    """
+    if drag_per_m is None:
+        return 0.0
+    return 1.5 * (speed_ratio * cfg.u_ref - cfg.start_speed) / (BRAKE_SHARE * drag_per_m)
+
+
 def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: float,
-          dubins_length: float, lead_out: float) -> References:
-    """References for ``formation`` on the modified ``path`` (lead_in + Dubins + lead_out + margin)."""
+          dubins_length: float, lead_out: float, drag_per_m: float | None = None) -> References:
+    """References for ``formation`` on the modified ``path`` (lead_in + Dubins + lead_out + margin).
+
+    V_c brakes on the lead-out runway, or earlier (on the Dubins path's end) when
+    the craft's drag, ``drag_per_m`` = du/m in 1/s (per m of path at any speed),
+    cannot brake it that quickly (:func:`brake_length`).
+    """
     s_start = formation.extent_behind + 0.02
     if s_start >= lead_in:
         raise ConfigError("scenario.lead_in", lead_in,
                           f"must exceed the formation's extent behind V_c ({formation.extent_behind:.3g} m)")
-    prof = Profile(s_start=s_start, s_cruise=lead_in, s_brake=lead_in + dubins_length,
-                   s_end=lead_in + dubins_length + lead_out, u_ref=cfg.u_ref, u_start=cfg.start_speed)
+    s_end = lead_in + dubins_length + lead_out
+    k_max = float(np.abs(path.curvature(np.linspace(0.0, path.length, 4001))).max())
+    ratio = max(1.0, float(np.max([slot_speed_ratio(k, *formation.offsets.T) for k in (-k_max, k_max)])))
+    L = brake_length(cfg, drag_per_m, ratio)
+    s_brake = max(lead_in + 0.5 * dubins_length, min(lead_in + dubins_length, s_end - L))
+    prof = Profile(s_start=s_start, s_cruise=lead_in, s_brake=s_brake,
+                   s_end=s_end, u_ref=cfg.u_ref, u_start=cfg.start_speed)
     sw = path.switch_points
     return References(path, formation, prof, cfg, sw[(sw > 0) & (sw < prof.s_end + 1e-9)])

@@ -99,7 +99,7 @@ def validate(cfg: RunConfig) -> tuple[Path, Formation, reference.References, upd
     check_length(cfg, sc, path, dub_len)
     try:
         refs = reference.build(path, form, cfg.reference, lead_in=sc.lead_in, dubins_length=dub_len,
-                               lead_out=sc.lead_out)
+                               lead_out=sc.lead_out, drag_per_m=cfg.vehicle.du / cfg.vehicle.m)
     except ConfigError as exc:      # a craft's reference leaves the path's domain: name the config field
         if exc.field != "formation.offsets":
             raise
@@ -215,16 +215,19 @@ def run(cfg: RunConfig, observer: Observer | None = None) -> RunResult:
             E = updater.ekc(pos, su.offsets)
             verr = metrics.vector_error(pos, psi_c, su.offsets)
             E_upd = E if cfg.velocity_updater.error == "ekc" else updater.along_track(pos, su.offsets, psi_c)
-            u_r = su.refs.u_r_at(pr.s[:, None])[:, 0]
+            Em = updater.safety_error(verr)
+            u_r = su.refs.u_r_at(su.refs.slot_s_at(s_c)[:, None])[:, 0]    # each slot's speed
             if cfg.mpc.formulation == "spatial":
-                mode, factor = updater.update(E_upd, u_r, cfg.velocity_updater, su.gains)
+                mode, factor = updater.update(E_upd, Em, cfg.velocity_updater, su.gains)
+            elif cfg.velocity_updater.enabled and Em >= cfg.velocity_updater.t1:
+                mode, factor = updater.OFF, np.zeros(n)      # time is the reference: only the safety stop
             else:
                 mode, factor = updater.TRACK, np.ones(n)
             if mode == updater.OFF or off_since is not None:
                 if off_since is None:
                     off_since = t
                     step_events.append({"step": step, "t": t, "kind": "off", "craft": -1,
-                                        "detail": f"E_m = {np.abs(E_upd[1:]).max():.3f} m >= t1"})
+                                        "detail": f"E_m = {Em:.3f} m >= t1"})
                 mode = updater.OFF
                 plan = None
                 inputs = braking(state, cfg.vehicle)
@@ -240,7 +243,7 @@ def run(cfg: RunConfig, observer: Observer | None = None) -> RunResult:
                                         "detail": f"{plan.status}; {plan.mode}"})
                 if mode == updater.SLOW and (not rows or rows[-1]["mode"][0] != updater.SLOW):
                     step_events.append({"step": step, "t": t, "kind": "slow_down", "craft": -1,
-                                        "detail": f"E_m = {np.abs(E_upd[1:]).max():.3f} m >= t2"})
+                                        "detail": f"E_m = {Em:.3f} m >= t2"})
             # measurement to inputs: the controller's whole step (less the untimed first plan)
             t_step = time.perf_counter() - t_step0 - (info.get("prepare_time_s", 0.0) if step == 0 else 0.0)
             stalled = getattr(su.controller, "stalled", np.zeros(n, bool))

@@ -3,21 +3,28 @@
 A pure function of the formation errors and the reference speeds: it knows
 neither the OCP nor the plant. Craft 0 is V_c, 1..n the members.
 
-    D_kc = |p_k - p_c|,  E_kc = |r_k| - D_kc,  E_m = max_k |E_kc|
-
-``error = along_track`` (beyond the thesis) replaces E_kc by the distance of
-each member behind its slot p_c + Rot(psi_r(s_c)) r_k along the formation's
-heading: E_kc cannot see a member that slides perpendicular to r_k (spec 8),
-so V2 and V3 of the thesis triangle are corrected at half gain by it.
+    D_kc = |p_k - p_c|,  E_kc = |r_k| - D_kc
+    E_m  = max_k |p_k - (p_c + Rot(psi_r(s_c)) r_k)|     (the vector error)
     E_m >= t1          -> OFF: every craft is commanded to stop
-    t2 <= E_m < t1     -> SLOW: u_rf,i = (1 - K1_i t2) (1 + K2_i E_ic) u_r,i for every craft
-    otherwise          -> TRACK: u_rf,k = (1 + K2_k E_kc) u_r,k, V_c keeps u_r (K2 of V_c is 0)
+    t2 <= E_m < t1     -> SLOW: u_rf,i = (1 - K1_i t2) (1 + K2_i E_i) u_r,i for every craft
+    otherwise          -> TRACK: u_rf,k = (1 + K2_k E_k) u_r,k, V_c keeps u_r (K2 of V_c is 0)
 
-In the slow-down band the shape correction stays on (a deviation from line 8
-of Algorithm 4, which drops it): the thesis's own line start (4-2-2) begins at
-E_m = 0.3464 m > t2 and is driven into formation by K2, which line 8 would not
-do. Factors are clipped to [FACTOR_MIN, FACTOR_MAX] so that a large error never
-asks for a negative or absurd speed (the thesis warns of the former).
+Safety (t1, t2) decides on the vector error, which sees a member displaced in
+any direction; the thesis's E_m = max |E_kc| cannot see one that slides
+perpendicular to r_k. Since | |r_k| - D_kc | <= |p_k - p_c - Rot r_k| (triangle
+inequality), this E_m is the larger of the two, so every stop the thesis would
+make is made here too.
+
+The shaping error E_k (``cfg.error``) is E_kc (``ekc``, the thesis's, with K2
+signed + ahead of V_c and - behind) or the distance of each member behind its
+slot along the formation's heading (``along_track``, one positive K2 for all).
+
+Two settings of the config depart from Algorithm 4 where the closed loop needs
+it, each stated: ``slow_shape`` keeps the shape correction on in the slow-down
+band (line 8 drops it; the thesis's own line start begins at E_m = 0.3464 m >
+t2 and is driven into formation by K2, which line 8 would not do), and
+``factor_min``/``factor_max`` clip the speed factors (the thesis warns that a
+large error can ask for a negative speed; ``factor_min = 0`` is just that floor).
 """
 
 from __future__ import annotations
@@ -30,7 +37,6 @@ from .config import UpdaterConfig
 from .errors import ConfigError
 
 TRACK, SLOW, OFF = "track", "slow", "off"
-FACTOR_MIN, FACTOR_MAX = 0.5, 1.5
 
 
 @dataclass(frozen=True)
@@ -83,15 +89,21 @@ def ekc(pos: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     return np.linalg.norm(offsets, axis=1) - D
 
 
-def update(E: np.ndarray, u_r: np.ndarray, cfg: UpdaterConfig, g: Gains) -> tuple[str, np.ndarray]:
-    """(mode, speed factors u_rf / u_r per craft) from errors E (n + 1,) with E[0] = 0."""
-    ones = np.ones_like(u_r)
+def safety_error(verr: np.ndarray) -> float:
+    """E_m (m): the largest vector formation error of the members (verr (n + 1,), V_c first)."""
+    return float(np.max(verr[1:])) if len(verr) > 1 else 0.0
+
+
+def update(E: np.ndarray, Em: float, cfg: UpdaterConfig, g: Gains) -> tuple[str, np.ndarray]:
+    """(mode, speed factors u_rf / u_r per craft) from shaping errors E (n + 1,), E[0] = 0,
+    and the safety error E_m (m, :func:`safety_error`)."""
+    ones = np.ones_like(E, dtype=float)
     if not cfg.enabled:
         return TRACK, ones
-    Em = float(np.max(np.abs(E[1:]))) if len(E) > 1 else 0.0
     if Em >= cfg.t1:
-        return OFF, np.zeros_like(u_r)
-    shape = np.clip(1.0 + g.K2 * E, FACTOR_MIN, FACTOR_MAX)
+        return OFF, np.zeros_like(ones)
+    hi = np.inf if cfg.factor_max is None else cfg.factor_max
+    shape = np.clip(1.0 + g.K2 * E, cfg.factor_min, hi)
     if Em >= cfg.t2:
-        return SLOW, (1.0 - g.K1 * cfg.t2) * shape
+        return SLOW, (1.0 - g.K1 * cfg.t2) * (shape if cfg.slow_shape else ones)
     return TRACK, shape

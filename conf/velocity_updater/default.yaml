@@ -9,3 +9,9 @@ t2: 0.1
 K1: [2.8, 2.9, 3.1]
 K1_c: 3.0
 K2: 10.0
+# Stated departures from Algorithm 4 (hoverform/updater.py): keep the K2 shape
+# term in the slow-down band; clip the speed factors to [factor_min, factor_max]
+# (factor_max: null for none). t1/t2 always act on the vector formation error.
+slow_shape: true
+factor_min: 0.5
+factor_max: 1.5

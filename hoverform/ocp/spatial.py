@@ -6,7 +6,18 @@ For every craft i over s in [s_i0, s_i0 + H], with N nodes tau in [-1, 1]:
                          + K_dd (d'_ij - dref'_ij)^2 ]
     s.t. xi_i0 = measured state
          w_ij (2/H) (X_i D^T)_j = q_ij f_time(...)   (multiplied form, hoverform.spatial)
+                                  at j = 1..N-1, and at j = 0 too if ``mpc.collocate_initial``
          w_ij >= sdot_min q_ij,  q_ij >= Q_MIN,   tau1 in [tau1_min, tau1_max], |tau2| <= tau2_max
+
+Initial node (``mpc.collocate_initial``): B-8 collocates the dynamics at node 0
+as well as fixing xi(s_0) = xi_0. At low progress speed the spatial dynamics
+are stiff (du/ds = (du/dt)/s'), so that residual ties the first input to the
+polynomial's slope at a point whose state is already fixed, and the plan
+under-acts (measured: one craft at u_0 = 0.05 m/s asked for 0.15 m/s gets
+tau1 = 0.26 N with it, 0.77 N without). Without it (the default, measured in
+the report's transcription study) the N node states carry N - 1 collocation
+conditions plus the initial condition, as Radau IIA and Gauss collocation do;
+the input at node 0 is then the input polynomial's value at s_0.
 
 The last term (beyond the thesis; ``K_dd = 0`` gives eq. 3-5 exactly) weighs the
 lateral rate d' = dd/ds against the reference's: it damps the lateral motion,
@@ -74,28 +85,55 @@ def craft_block(vp: VehicleParams, coll: Collocation, H: float, mpc: MpcConfig) 
     kap, dref, uref = (P[N_XI + k * N:N_XI + (k + 1) * N] for k in range(3))
     Dh = ca.DM(coll.derivative_matrix(H))
     dX = ca.mtimes(X, Dh.T)
-    dU = ca.mtimes(U, Dh.T)
+    dU = ca.mtimes(U, Dh.T) / ca.DM(input_scale(vp, mpc))     # the input-rate term's units: input_scale
     wq = coll.quadrature_weights(H)
     ddref = ca.mtimes(Dh, dref)
     J = 0
     res, prog, qs = [], [], []
+    colloc = collocated_nodes(N, mpc.collocate_initial)
     for j in range(N):
         J += wq[j] * (mpc.K_d * (X[3, j] - dref[j]) ** 2 + mpc.K_u * (X[0, j] - uref[j]) ** 2
                       + mpc.K_U * ca.sumsqr(dU[:, j]) + mpc.K_dd * (dX[3, j] - ddref[j]) ** 2)
         r_j, w_j, q_j = residual(X[:, j], dX[:, j], U[:, j], kap[j], vp)
-        res.append(r_j)
+        if j in colloc:
+            res.append(r_j)
         prog.append(w_j - mpc.sdot_min * q_j)
         qs.append(q_j)
     g = ca.vertcat(X[:, 0] - xi0, *res, *prog, *qs)
     return ca.Function("craft_block", [ca.vec(Z), P], [J, g], ["z", "p"], ["J", "g"])
 
 
-def block_bounds(vp: VehicleParams, N: int) -> tuple[np.ndarray, ...]:
+REFERENCE_ACTUATORS = (4.5, 0.55)   # tau1 range (N) and tau2_max (N m) of the MVWT craft, for which K_U is tuned
+
+
+def input_scale(vp: VehicleParams, mpc: MpcConfig) -> np.ndarray:
+    """(2, 1) divisors of (tau1, tau2) in the input-rate cost term.
+
+    ``si``: none (K_U weighs dU/ds in N/m and N m/m, as eq. 3-5 reads);
+    ``actuator`` (the rule by which the weights follow the craft): each input
+    relative to the actuators the weights were tuned on (REFERENCE_ACTUATORS,
+    the MVWT's), i.e. K_U is scaled by (4.5 N / tau1 range)^2 and
+    (0.55 N m / tau2_max)^2. The MVWT presets get eq. 3-5 exactly; the 58 g
+    craft, with 150 times weaker fans, the same relative smoothness.
+    """
+    if mpc.input_scale == "si":
+        return np.ones((2, 1))
+    t1, t2 = REFERENCE_ACTUATORS
+    return np.array([[(vp.tau1_max - vp.tau1_min) / t1], [vp.tau2_max / t2]])
+
+
+def collocated_nodes(N: int, initial: bool) -> range:
+    """Indices of the nodes where the dynamics are imposed."""
+    return range(0 if initial else 1, N)
+
+
+def block_bounds(vp: VehicleParams, N: int, collocate_initial: bool) -> tuple[np.ndarray, ...]:
     """(lbz, ubz, lbg, ubg) of one craft block."""
+    nc = len(collocated_nodes(N, collocate_initial))
     lbz = np.tile(np.r_[[-np.inf] * N_XI, vp.tau1_min, -vp.tau2_max], N)
     ubz = np.tile(np.r_[[np.inf] * N_XI, vp.tau1_max, vp.tau2_max], N)
-    lbg = np.r_[np.zeros(N_XI + N_XI * N + N), np.full(N, Q_MIN)]
-    ubg = np.r_[np.zeros(N_XI + N_XI * N), np.full(2 * N, np.inf)]
+    lbg = np.r_[np.zeros(N_XI + N_XI * nc + N), np.full(N, Q_MIN)]
+    ubg = np.r_[np.zeros(N_XI + N_XI * nc), np.full(2 * N, np.inf)]
     return lbz, ubz, lbg, ubg
 
 
@@ -113,16 +151,16 @@ def build(n_craft: int, vp: VehicleParams, coll: Collocation, mpc: MpcConfig, *,
         outs = [blk(Zs[:, i], Ps[:, i]) for i in range(n_craft)]
         Jv = ca.hcat([o[0] for o in outs])
         Gv = ca.hcat([o[1] for o in outs])
-    lbz, ubz, lbg, ubg = block_bounds(vp, N)
+    lbz, ubz, lbg, ubg = block_bounds(vp, N, mpc.collocate_initial)
     nlp = NLP(x=ca.vec(Zs), p=ca.vec(Ps), f=ca.sum2(Jv), g=ca.vec(Gv),
               lbx=np.tile(lbz, n_craft), ubx=np.tile(ubz, n_craft),
               lbg=np.tile(lbg, n_craft), ubg=np.tile(ubg, n_craft),
               blocks=Blocks(blk, n_craft, lbz, ubz, lbg, ubg))
-    nlp.sizes = sizes(blk, n_craft, N, lbz, ubz, lbg)
+    nlp.sizes = sizes(blk, n_craft, N, lbz, ubz, lbg, len(collocated_nodes(N, mpc.collocate_initial)))
     return SpatialOCP(nlp=nlp, n_craft=n_craft, coll=coll, horizon=H)
 
 
-def sizes(blk: ca.Function, n_craft: int, N: int, lbz, ubz, lbg) -> dict:
+def sizes(blk: ca.Function, n_craft: int, N: int, lbz, ubz, lbg, n_colloc: int) -> dict:
     """NLP size from the built block (exact: the NLP is n_craft copies of it)."""
     jac = blk.sparsity_jac(0, 1)  # dg/dz of one block
     return {
@@ -131,7 +169,7 @@ def sizes(blk: ca.Function, n_craft: int, N: int, lbz, ubz, lbg) -> dict:
         "nlp_nonzeros": n_craft * int(jac.nnz()),
         "nlp_bounds": n_craft * int(np.isfinite(lbz).sum() + np.isfinite(ubz).sum()),
         "n_states": N_XI,
-        "n_dynamic_eqs": n_craft * N_XI * N,
+        "n_dynamic_eqs": n_craft * N_XI * n_colloc,
         "n_initial_conditions": n_craft * N_XI,
         "n_path_constraints": n_craft * 2 * N,
     }

@@ -7,7 +7,8 @@ that couples each member to V_c (craft 0):
 
     min sum_j w_j T/2 [ K_p |p_ij - pref_ij|^2 + K_u (u_ij - uref_ij)^2 + K_U |dU/dt|^2
                         + K_p |(p_ij - p_0j) - rel_ij|^2  (members only) ]
-    s.t. (2/T) X D^T = f_time(X, U) at every node, x_i(t0) = measured, input bounds.
+    s.t. (2/T) X D^T = f_time(X, U) at nodes 1..N-1 (and 0 if ``mpc.collocate_initial``),
+         x_i(t0) = measured, input bounds.
 
 Variables per craft z_i = [x_j (6), U_j (2)] node-major; parameters
 p_i = [x0 (6), xref (N), yref (N), uref (N), relx (N), rely (N)].
@@ -24,6 +25,7 @@ from ..collocation import Collocation
 from ..config import MpcConfig
 from ..solvers.base import NLP
 from ..vehicle import N_STATES, VehicleParams, rates_ca
+from .spatial import input_scale
 
 NZ = N_STATES + 2
 MX_ABOVE = 128
@@ -61,7 +63,7 @@ def craft_block(vp: VehicleParams, coll: Collocation, T: float, mpc: MpcConfig) 
     x0 = P[:N_STATES]
     xref, yref, uref, relx, rely = (P[N_STATES + k * N:N_STATES + (k + 1) * N] for k in range(5))
     Dh = ca.DM(coll.derivative_matrix(T))
-    dX, dU = ca.mtimes(X, Dh.T), ca.mtimes(U, Dh.T)
+    dX, dU = ca.mtimes(X, Dh.T), ca.mtimes(U, Dh.T) / ca.DM(input_scale(vp, mpc))
     wq = coll.quadrature_weights(T)
     J, dyn = 0, []
     for j in range(N):
@@ -70,7 +72,8 @@ def craft_block(vp: VehicleParams, coll: Collocation, T: float, mpc: MpcConfig) 
         fy = X[1, j] - Z0[1, j] - rely[j]
         J += wq[j] * (mpc.K_p * (ex ** 2 + ey ** 2) + mpc.K_u * (X[3, j] - uref[j]) ** 2
                       + mpc.K_U * ca.sumsqr(dU[:, j]) + member * mpc.K_p * (fx ** 2 + fy ** 2))
-        dyn.append(dX[:, j] - rates_ca(X[:, j], U[:, j], vp))
+        if j > 0 or mpc.collocate_initial:      # the initial node as in the spatial OCP
+            dyn.append(dX[:, j] - rates_ca(X[:, j], U[:, j], vp))
     g = ca.vertcat(X[:, 0] - x0, *dyn)
     return ca.Function("craft_block_t", [ca.vec(Z), P, ca.vec(Z0), member], [J, g])
 
@@ -91,7 +94,8 @@ def build(n_craft: int, vp: VehicleParams, coll: Collocation, mpc: MpcConfig, T:
         Jv, Gv = ca.hcat([o[0] for o in outs]), ca.hcat([o[1] for o in outs])
     lbz = np.tile(np.r_[[-np.inf] * N_STATES, vp.tau1_min, -vp.tau2_max], N)
     ubz = np.tile(np.r_[[np.inf] * N_STATES, vp.tau1_max, vp.tau2_max], N)
-    ng = N_STATES * (N + 1)
+    n_colloc = N if mpc.collocate_initial else N - 1
+    ng = N_STATES * (n_colloc + 1)
     nlp = NLP(x=ca.vec(Zs), p=ca.vec(Ps), f=ca.sum2(Jv), g=ca.vec(Gv),
               lbx=np.tile(lbz, n_craft), ubx=np.tile(ubz, n_craft),
               lbg=np.zeros(ng * n_craft), ubg=np.zeros(ng * n_craft))
@@ -102,7 +106,7 @@ def build(n_craft: int, vp: VehicleParams, coll: Collocation, mpc: MpcConfig, T:
         "nlp_nonzeros": n_craft * int(jac.nnz()),
         "nlp_bounds": n_craft * int(np.isfinite(lbz).sum() + np.isfinite(ubz).sum()),
         "n_states": N_STATES,
-        "n_dynamic_eqs": n_craft * N_STATES * N,
+        "n_dynamic_eqs": n_craft * N_STATES * n_colloc,
         "n_initial_conditions": n_craft * N_STATES,
         "n_path_constraints": 0,
     }
