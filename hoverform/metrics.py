@@ -73,7 +73,15 @@ def summarize(steps: pd.DataFrame, sample_time: float) -> dict:
     out.update(_stats(per_step.t_step.to_numpy(), "step_time"))
     out["rt_violations"] = int((st > sample_time).sum())
     out["rt_violation_share"] = float(out["rt_violations"] / max(len(st), 1))
-    out["solver_failures"] = int((~per_step.solver_ok).sum())
+    res = per_step.solver_result if "solver_result" in per_step else None
+    if res is None:
+        out["solver_failures"] = int((~per_step.solver_ok).sum())
+        out["solver_unconverged"] = 0
+        out["solver_rescues"] = 0
+    else:     # a solve stopped at its limit is not a success, nor a failure: counted apart
+        out["solver_failures"] = int((res == "failed").sum())
+        out["solver_unconverged"] = int((res == "unconverged").sum())
+        out["solver_rescues"] = int((res == "rescued").sum())
     out["iterations_mean"] = float(per_step.iterations.mean()) if len(per_step) else float("nan")
     out["iterations_max"] = int(per_step.iterations.max()) if len(per_step) else 0
     out["objective_mean"] = float(np.nanmean(per_step.objective)) if len(per_step) else float("nan")

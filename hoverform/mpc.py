@@ -5,9 +5,14 @@ baseline) turn a measurement into inputs for every craft. Per-step data goes in
 as NLP parameters; the initial guess is the previous solution shifted along the
 horizon (``warm``) or the same fixed guess every step (``cold``, thesis 4-1-4).
 
-Faults: a solve that fails, or returns NaN/inf, falls back to the shifted
-previous plan; after ``max_failures`` consecutive failures the controller brakes
-(zero thrust, yaw-rate damping). Nothing non-finite ever reaches the plant.
+Faults: when the one QP of a real-time iteration fails (e.g. infeasible after
+a hard push), the full NLP of the same step is solved (IPOPT, built on first
+need) before anything else. A solve that still fails, or returns NaN/inf,
+falls back to the shifted previous plan; after ``max_failures`` consecutive
+failures the controller brakes (zero thrust, yaw-rate damping). Nothing
+non-finite ever reaches the plant. A solve stopped at its iteration or time
+limit is ``unconverged``: its point is used when it is feasible, and it is
+counted apart from the failures.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from .solvers.base import SolveResult, Solver
 from .vehicle import VehicleParams
 
 SOLVED, FALLBACK, BRAKING = "solved", "fallback", "braking"
+CONVERGED, UNCONVERGED, FAILED = "converged", "unconverged", "failed"   # Plan.result
 
 
 @dataclass
@@ -41,6 +47,9 @@ class Plan:
     objective: float
     status: str = ""
     timing: dict = field(default_factory=dict)
+    result: str = CONVERGED     # converged | unconverged (stopped at a limit) | failed
+    rescued: bool = False       # the RTI's QP failed and the full NLP solved the step
+    stalled: np.ndarray | None = None   # craft lifted to the minimum progress speed (spatial)
 
 
 def braking(state: np.ndarray, vp: VehicleParams) -> np.ndarray:
@@ -60,6 +69,7 @@ class _MPC:
         self.time_cap = solver.cfg.time_cap
         self.failures = 0
         self.prev = None            # (t0 or s0 per craft, node states, node inputs)
+        self.rescue = None          # full-NLP solver of the same OCP, for a failed RTI step
         solver.build(ocp.nlp)
 
     def _finish(self, res, t_params, node_pos, fallback, state) -> Plan:
@@ -67,6 +77,7 @@ class _MPC:
         if self.time_cap is not None and res.solve_time > self.time_cap:
             res.success, res.status = False, f"time cap {self.time_cap} s exceeded ({res.status})"
         ok = res.success and res.finite
+        result = UNCONVERGED if res.limit else CONVERGED if ok else FAILED
         if ok:
             xs, Us = self.unpack(res.x)
             self.prev = (node_pos[:, 0].copy(), xs, Us)
@@ -85,20 +96,37 @@ class _MPC:
         t2 = time.perf_counter()
         return Plan(inputs=inputs, horizon_xy=hxy, ok=ok, mode=mode, iterations=res.iterations,
                     solve_time=res.solve_time, objective=res.f if np.isfinite(res.f) else float("nan"),
-                    status=res.status,
+                    status=res.status, result=result, rescued=res.rescued,
                     timing={"t_params": t_params, "t_solve": res.solve_time, "t_extract": t2 - t1})
 
     def _solve(self, p: np.ndarray, x0: np.ndarray) -> SolveResult:
+        """One solve (or one per block); a failed real-time iteration is solved again as a full NLP."""
+        res = self._solve_once(self.solver, p, x0)
+        if self.solver.one_qp and not (res.success and res.finite):
+            if self.rescue is None:
+                from .config import SolverConfig
+                from .solvers import make
+                self.rescue = make(SolverConfig(name="ipopt", max_iter=self.solver.cfg.max_iter))
+                self.rescue.build(self.ocp.nlp)
+            full = self._solve_once(self.rescue, p, x0)
+            full.solve_time += res.solve_time
+            full.iterations += res.iterations
+            full.status = f"{res.status}; full NLP: {full.status}"
+            full.rescued = full.success and full.finite
+            return full
+        return res
+
+    def _solve_once(self, solver: Solver, p: np.ndarray, x0: np.ndarray) -> SolveResult:
         """One solve of the whole NLP, or (decomposed) one solve per craft block, merged."""
         k = self.n_craft // self.ocp.n_craft
         if k == 1:
-            return self.solver.solve(p, x0)
-        parts = [self.solver.solve(pi, xi) for pi, xi in zip(np.split(p, k), np.split(x0, k))]
+            return solver.solve(p, x0)
+        parts = [solver.solve(pi, xi) for pi, xi in zip(np.split(p, k), np.split(x0, k))]
         return SolveResult(x=np.concatenate([r.x for r in parts]), f=sum(r.f for r in parts),
                            success=all(r.success for r in parts),
                            status=next((r.status for r in parts if not r.success), parts[0].status),
                            iterations=max(r.iterations for r in parts),
-                           solve_time=sum(r.solve_time for r in parts))
+                           solve_time=sum(r.solve_time for r in parts), limit=any(r.limit for r in parts))
 
     def unpack(self, z: np.ndarray):
         n, N = self.n_craft, self.ocp.N
@@ -157,7 +185,9 @@ class SpatialMPC(_MPC):
         x0 = self.ocp.pack(*shifted) if self.mpc.warm_start and shifted else self.cold_guess(xi0, uref)
         t_params = time.perf_counter() - t_start
         res = self._solve(p, x0)
-        return self._finish(res, t_params, s_nodes, shifted, state)
+        plan = self._finish(res, t_params, s_nodes, shifted, state)
+        plan.stalled = self.stalled.copy()
+        return plan
 
     def cold_guess(self, xi0: np.ndarray, uref: np.ndarray) -> np.ndarray:
         """The same fixed guess every step: cruise on the reference (u_ref, on the path)."""
@@ -228,7 +258,9 @@ class TemporalMPC(_MPC):
             guess = self.ocp.pack(xs, Us)
         t_params = time.perf_counter() - t_start
         res = self._solve(p, guess)
-        return self._finish(res, t_params, tn, shifted, state)
+        plan = self._finish(res, t_params, tn, shifted, state)
+        plan.stalled = self.stalled.copy()
+        return plan
 
     def horizon_xy(self, t_nodes, xs):
         return xs[..., :2]

@@ -22,9 +22,12 @@ STEP_COLUMNS = (
     "step", "t", "craft", "virtual",
     "s", "d", "e_psi", "x", "y", "psi", "u", "v", "r", "tau1", "tau2",
     "d_ref", "u_r", "u_rf", "lat_err", "ekc", "formation_err",
-    "solve_time", "iterations", "solver_ok", "objective",
+    "solve_time", "iterations", "solver_ok", "solver_result", "objective",
     "t_params", "t_solve", "t_extract", "t_step", "mode",
 )
+#: ``solver_result``: converged | unconverged (stopped at its iteration or time limit;
+#: its point is used when feasible) | failed | rescued (an RTI step whose QP failed,
+#: solved as a full NLP) | none (no solve: braking after OFF)
 
 
 @dataclass
@@ -53,6 +56,7 @@ class StepData:
     objective: float
     mode: str                # updater mode: track, slow, off
     timing: dict = field(default_factory=dict)   # t_params, t_solve, t_extract (s)
+    solver_result: str = "none"                  # see STEP_COLUMNS
     events: list = field(default_factory=list)
 
 

@@ -246,7 +246,7 @@ def run(cfg: RunConfig, observer: Observer | None = None) -> RunResult:
                                         "detail": f"E_m = {Em:.3f} m >= t2"})
             # measurement to inputs: the controller's whole step (less the untimed first plan)
             t_step = time.perf_counter() - t_step0 - (info.get("prepare_time_s", 0.0) if step == 0 else 0.0)
-            stalled = getattr(su.controller, "stalled", np.zeros(n, bool))
+            stalled = plan.stalled if plan is not None and plan.stalled is not None else np.zeros(n, bool)
             data = _step_data(su, step, t, s_c, state, coords, inputs, u_r, factor, E, verr, plan, mode,
                               step_events)
             rows.append(_rows(data, stalled, plan, t_step))
@@ -322,7 +322,8 @@ def _step_data(su, step, t, s_c, state, coords, inputs, u_r, factor, E, verr, pl
         horizon_xy=plan.horizon_xy if plan is not None else np.repeat(state[:, None, :2], N, 1),
         solve_time=plan.solve_time if plan else 0.0, iterations=plan.iterations if plan else 0,
         solver_ok=plan.ok if plan else True, objective=plan.objective if plan else float("nan"),
-        mode=mode, timing=plan.timing if plan else {}, events=events)
+        mode=mode, timing=plan.timing if plan else {}, events=events,
+        solver_result=("rescued" if plan.rescued else plan.result) if plan else "none")
 
 
 def _rows(d: StepData, stalled: np.ndarray, plan, t_step: float) -> dict:
@@ -339,6 +340,7 @@ def _rows(d: StepData, stalled: np.ndarray, plan, t_step: float) -> dict:
         "d_ref": d.d_ref, "u_r": d.u_r, "u_rf": d.u_rf, "lat_err": d.lat_err, "ekc": d.ekc,
         "formation_err": d.formation_err,
         "solve_time": rep(d.solve_time), "iterations": rep(d.iterations), "solver_ok": rep(d.solver_ok),
+        "solver_result": rep(d.solver_result),
         "objective": rep(d.objective), "t_params": rep(tm.get("t_params", 0.0)),
         "t_solve": rep(tm.get("t_solve", 0.0)), "t_extract": rep(tm.get("t_extract", 0.0)),
         "t_step": rep(t_step),

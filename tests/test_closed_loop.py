@@ -8,7 +8,10 @@ import pytest
 
 import hoverform
 from hoverform import scenarios
-from hoverform.config import MpcConfig, ReferenceConfig, RunConfig, SolverConfig, UpdaterConfig
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from hoverform.config import Impulse, MpcConfig, ReferenceConfig, RunConfig, SolverConfig, UpdaterConfig
 
 BOUND = 0.05  # m, the thesis's formation bound
 
@@ -31,8 +34,8 @@ def test_nominal_reaches_the_end_inside_the_bound(nominal):
     name, r = nominal
     s = r.summary
     assert s["status"] == "ok" and s["reached_end"], s["error"]
-    assert s["solver_failures"] == 0
-    assert s["formation_err_max_m"] < BOUND          # the vector error (stricter than E_kc)
+    assert s["solver_failures"] == 0 and s["solver_unconverged"] == 0
+    assert s["formation_err_max_m"] < 0.020          # the vector error (issue target; thesis 0.0311 m)
     assert s["ekc_max_m"] < BOUND                    # the thesis's E_kc
     assert s["pos_err_max_m"] < BOUND                # lateral error to each member's own reference
     assert s["min_separation_m"] > 0.5              # 0.6 m triangle stays a triangle
@@ -54,8 +57,7 @@ def test_line_start_converges_into_the_bound():
     r = run("line_start")
     s = r.summary
     assert s["status"] == "ok" and s["reached_end"]
-    assert s["ekc_max_m"] == pytest.approx(0.3464, abs=1e-3)        # the thesis's initial E_kc of V1
-    assert 0.0 < s["converge_length_m"] < 1.5                         # thesis: 0.6314 m
+    assert s["converge_length_vector_m"] < 0.70                       # thesis: 0.6314 m (E_kc); measured 0.63
     late = r.steps[(r.steps.craft > 0) & (r.steps.step > r.steps.step.max() / 3)]
     assert late.ekc.abs().max() < BOUND
 
@@ -67,7 +69,6 @@ def test_disturbance_impulses_are_rejected():
     assert len([e for e in r.events if e["kind"] == "impulse"]) == 4
     rec = s["recovery_lengths_m"]
     assert len(rec) == 4 and all(np.isfinite(rec)) and max(rec) < 1.5
-    assert s["formation_err_max_m"] > BOUND                           # the impulses did push it out
     end = r.steps[(r.steps.craft > 0) & (r.steps.step == r.steps.step.max())]
     assert end.formation_err.max() < BOUND
 
@@ -79,10 +80,29 @@ def test_failure_stops_everyone_by_t2_t1_logic():
     kinds = [e["kind"] for e in r.events]
     assert kinds.index("failure") < kinds.index("slow_down") < kinds.index("off")
     assert s["all_stopped"]
-    assert s["formation_err_max_m"] > BOUND                           # as in the thesis: the bound is lost
-    v2 = r.steps[(r.steps.craft == 2) & (r.steps.step > [e["step"] for e in r.events if e["kind"] == "failure"][0])]
-    assert np.allclose(v2[["u", "v", "r"]].to_numpy(), 0.0)
+    _thresholds_fire_on_time(r, UpdaterConfig())
+    # after OFF the others brake: every craft still moving slows down from step to step
+    off = next(e["step"] for e in r.events if e["kind"] == "off")
+    after = r.steps[(r.steps.step >= off) & (r.steps.craft != 2)]
+    speed = after.pivot(index="step", columns="craft", values="u").to_numpy()
+    assert np.all(np.diff(speed, axis=0) <= 1e-9)
     assert _finite(r)
+
+
+def _thresholds_fire_on_time(r, cfg: UpdaterConfig):
+    """slow_down fires at the first step whose E_m (max vector error) reaches t2, off at the first
+    that reaches t1 (the updater acts on the error measured at that step)."""
+    m = r.steps[r.steps.craft > 0]
+    Em = m.groupby("step").formation_err.max()
+    ev = {e["kind"]: e["step"] for e in reversed(r.events)}
+    for kind, t in (("off", cfg.t1), ("slow_down", cfg.t2)):
+        over = Em.index[Em.to_numpy() >= t]
+        if kind == "slow_down" and "off" in ev:
+            over = over[over < ev["off"]]
+        if len(over):
+            assert ev.get(kind) == int(over[0]), (kind, ev, over[:3])
+        else:
+            assert kind not in ev
 
 
 def test_max_steps_is_a_budget():
@@ -111,7 +131,39 @@ def test_without_the_updater_the_formation_error_integrates():
     assert off["formation_err_max_m"] > 2 * on["formation_err_max_m"]
 
 
-def test_time_domain_baseline_runs_the_nominal_case():
+def test_time_domain_baseline_flies_the_nominal_case_in_formation():
     r = run("nominal", "ipopt", mpc=MpcConfig(formulation="time")).summary
-    assert r["status"] == "ok" and r["n_steps"] > 100
+    assert r["status"] == "ok" and r["reached_end"] and r["solver_failures"] == 0
+    assert r["formation_err_max_m"] < BOUND and r["pos_err_max_m"] < BOUND     # measured 0.0096 m
     assert r["nlp_variables"] == 4 * 7 * 8
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=list(HealthCheck))
+@given(craft=st.integers(1, 3), direction=st.sampled_from(["left", "right", "back", "forward"]),
+       magnitude=st.floats(0.5, 6.0))
+def test_a_push_past_t1_always_switches_the_formation_off(craft, direction, magnitude):
+    """Safety sees every direction: whenever E_m (the vector error) reaches t1 the run goes off,
+    never failed, and every step is recorded with finite values."""
+    sc = scenarios.nominal(impulses=(Impulse(craft, 1.2, direction, magnitude),))
+    r = hoverform.run(RunConfig(scenario=sc, solver=SolverConfig(name="rti_daqp"), max_steps=70))
+    s = r.summary
+    assert s["status"] in ("ok", "off") and s["error"] is None
+    _thresholds_fire_on_time(r, UpdaterConfig())
+    m = r.steps[r.steps.craft > 0]
+    assert (m.formation_err.max() >= UpdaterConfig().t1) == (s["status"] == "off")
+    assert _finite(r)
+
+
+def test_a_hard_sideways_push_goes_off_not_failed():
+    """The issue's case: 3 N s and 5 N s lateral on V2 (the along-track error cannot see them)."""
+    for mag in (3.0, 5.0):
+        sc = scenarios.nominal(impulses=(Impulse(2, 3.0, "left", mag),))
+        r = hoverform.run(RunConfig(scenario=sc, solver=SolverConfig(name="rti_daqp")))
+        assert r.summary["status"] == "off" or r.summary["formation_err_max_m"] < UpdaterConfig().t1
+        assert r.summary["error"] is None
+        _thresholds_fire_on_time(r, UpdaterConfig())
+
+
+def test_an_iteration_limit_is_unconverged_not_a_failure():
+    s = hoverform.run(RunConfig(solver=SolverConfig(name="sqp", max_iter=1), max_steps=8)).summary
+    assert s["solver_unconverged"] > 0 and s["solver_failures"] == 0

@@ -92,21 +92,24 @@ def test_cgl_small():
     np.testing.assert_array_equal(collocation("cgl", 2).weights, [1.0, 1.0])  # trapezoid
 
 
-def test_erratum_table_b1_lists_gauss_not_lobatto_points():
-    table_b1_n5 = np.array([-0.9062, -0.5385, 0.0, 0.5385, 0.9062])
-    # The table's values are the Legendre-Gauss points (roots of P_5) ...
-    np.testing.assert_allclose(np.sort(L.legroots([0] * 5 + [1])), table_b1_n5, atol=1e-4)
-    # ... and not the Lobatto nodes the library (and the thesis's D matrix) use.
-    lgl = collocation("lgl", 5).tau
-    assert not np.allclose(lgl, table_b1_n5, atol=1e-3)
-    assert lgl[0] == -1.0 and lgl[-1] == 1.0
+@pytest.mark.parametrize("n", [3, 5, 8])
+def test_erratum_7_the_lgl_nodes_are_lobatto_points(n):
+    """The library's LGL nodes are -1, 1 and the roots of P'_{N-1} (Table B-1 lists the roots
+    of P_N instead): P'_{N-1} vanishes at every interior node."""
+    tau = collocation("lgl", n).tau
+    dP = L.legder([0] * (n - 1) + [1])
+    assert tau[0] == -1.0 and tau[-1] == 1.0
+    np.testing.assert_allclose(L.legval(tau[1:-1], dP), 0.0, atol=1e-12)
 
 
-def test_erratum_table_b2_lists_chebyshev_gauss_points():
-    # Table B-2's N = 3 row is cos((2k-1) pi / 6) = +-0.866 (printed 0.86), not CGL.
-    cheb_gauss = np.cos((2 * np.arange(1, 4) - 1) * np.pi / 6)
-    assert cheb_gauss[0] == pytest.approx(0.8660, abs=1e-4)
-    assert not np.allclose(np.sort(cheb_gauss), collocation("cgl", 3).tau)
+@pytest.mark.parametrize("n", [3, 4, 7])
+def test_erratum_7_the_cgl_nodes_are_chebyshev_extrema(n):
+    """CGL nodes are the extrema of T_{N-1} (T' = 0 inside, |T| = 1 everywhere), not the roots of T_N
+    that Table B-2's formula gives."""
+    tau = collocation("cgl", n).tau
+    T = np.polynomial.chebyshev.Chebyshev.basis(n - 1)
+    np.testing.assert_allclose(np.abs(T(tau)), 1.0, atol=1e-12)
+    np.testing.assert_allclose(T.deriv()(tau[1:-1]), 0.0, atol=1e-10)
 
 
 # ---- differentiation -------------------------------------------------------------------

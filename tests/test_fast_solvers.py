@@ -56,7 +56,7 @@ def test_rti_step_from_the_solution_stays_there(converged):
     s.build(ocp.nlp)
     s.solve(p, x0)
     r = s.solve(p, ref.x)               # one QP at the optimum: a zero step
-    assert r.iterations >= 0 and np.abs(r.x - ref.x).max() < 1e-6
+    assert r.success and not r.limit and np.abs(r.x - ref.x).max() < 1e-6
 
 
 def test_rti_daqp_handles_the_coupled_time_domain_nlp():
@@ -114,3 +114,35 @@ def test_codegen_falls_back_without_a_compiler(monkeypatch):
     s = make(SolverConfig(name="rti_daqp"))
     s.build(ocp.nlp)                                         # still works, on CasADi's VM
     assert s.clin is None and s.solve(p, x0).success
+
+
+class _InfeasibleOnce:
+    """An RTI plug-in whose QP fails at chosen steps (as DAQP's flag -1 after a hard push)."""
+
+    def __new__(cls, cfg):
+        from hoverform.solvers.rti_daqp import RtiDaqp
+
+        class Failing(RtiDaqp):
+            calls = 0
+
+            def solve(self, p, x0, lam_x0=None, lam_g0=None):
+                Failing.calls += 1
+                if Failing.calls in (6, 7, 8, 9):
+                    return hoverform.solvers.SolveResult(x=np.full(len(x0), np.nan), f=float("nan"), success=False,
+                                                         status="daqp exit flags [-1]", iterations=3, solve_time=1e-4)
+                return super().solve(p, x0, lam_x0, lam_g0)
+        return Failing(cfg)
+
+
+def test_a_failed_rti_qp_is_solved_as_the_full_nlp_before_braking(monkeypatch):
+    from hoverform import solvers
+
+    monkeypatch.setitem(solvers.REGISTRY, "rti_failing", "tests.test_fast_solvers:_InfeasibleOnce")
+    monkeypatch.syspath_prepend(str(__import__("pathlib").Path(__file__).resolve().parents[1]))
+    r = hoverform.run(RunConfig(solver=SolverConfig(name="rti_failing"), max_steps=20))
+    s = r.summary
+    # four QPs in a row fail (more than max_failures = 3): without the full-NLP rescue the run would brake
+    assert s["status"] == "ok" and s["error"] is None
+    assert s["solver_rescues"] == 4 and s["solver_failures"] == 0
+    per = r.steps[r.steps.craft == 0]
+    assert (per.solver_result == "rescued").sum() == 4 and per.solver_ok.all()

@@ -50,12 +50,18 @@ def test_thesis_triangle_offsets_and_classes():
     assert F.make("triangle", 3, 0.6) == f
 
 
-def test_thesis_line_start_errors():
-    # Spec 9: line start errors 0.3464 m for V1 and 0.0464 m for V2, V3.
+@pytest.mark.parametrize("psi", [0.0, 1.0, -2.5])
+def test_thesis_line_start_errors(psi):
+    # Spec 9: line start errors 0.3464 m for V1 and 0.0464 m for V2, V3, by the updater's own E_kc,
+    # with the abreast craft anywhere and at any heading (E_kc only sees distances to V_c).
+    from hoverform import updater
     f = F.triangle()
-    abreast = np.array([[0.0, 0.0], [0.0, 0.3], [0.0, -0.3]])
-    err = np.abs(f.distances - np.hypot(*abreast.T))
-    np.testing.assert_allclose(err, [0.3464, 0.0464, 0.0464], atol=1e-4)
+    offsets = np.vstack([np.zeros((1, 2)), f.offsets])
+    abreast = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.3], [0.0, -0.3]])
+    c, s = math.cos(psi), math.sin(psi)
+    pos = np.array([3.0, -1.0]) + abreast @ np.array([[c, s], [-s, c]])
+    E = updater.ekc(pos, offsets)
+    np.testing.assert_allclose(E, [0.0, 0.3464, 0.0464, 0.0464], atol=1e-4)
 
 
 # ---- classification ----------------------------------------------------------------------
@@ -85,8 +91,6 @@ def test_classify_exact_axes():
 
 def test_erratum_350_degrees_is_front():
     # Thesis test "angle > 3pi/2 AND angle < pi/2" is never true; corrected: OR.
-    th = math.radians(350.0)
-    assert not (th > 3 * math.pi / 2 and th < math.pi / 2)
     assert _at(350.0).classify() == [("F", "R")]
     assert _at(10.0).classify() == [("F", "L")]
     assert _at(-10.0).classify() == [("F", "R")]

@@ -18,17 +18,21 @@ VP = VehicleParams()
 
 @pytest.mark.parametrize("m", [1, 4, 17])
 @pytest.mark.parametrize("n", [3, 5])
-def test_table_3_1_counts_from_the_built_nlps(m, n):
+@pytest.mark.parametrize("initial", [True, False])
+def test_table_3_1_counts_from_the_built_nlps(m, n, initial):
     """5mn/5m (spatial) and 6mn/6m (time: the thesis's 8 states less the 2 formation
-    states, kept as a cost term here) variables, dynamic equations, initial conditions."""
+    states, kept as a cost term here) variables, dynamic equations, initial conditions;
+    with the initial node not collocated, one node fewer of dynamic equations."""
     coll = collocation("lgl", n)
-    sp = osp.build(m, VP, coll, MpcConfig(n_points=n)).nlp
-    tm = otp.build(m, VP, coll, MpcConfig(n_points=n), 1.5).nlp
-    assert sp.nx == m * n * 7 and sp.sizes["n_dynamic_eqs"] == 5 * m * n
+    cfg = MpcConfig(n_points=n, collocate_initial=initial)
+    sp = osp.build(m, VP, coll, cfg).nlp
+    tm = otp.build(m, VP, coll, cfg, 1.5).nlp
+    nc = n if initial else n - 1
+    assert sp.nx == m * n * 7 and sp.sizes["n_dynamic_eqs"] == 5 * m * nc
     assert sp.sizes["n_initial_conditions"] == 5 * m
-    assert sp.ng == sp.sizes["nlp_constraints"] == m * (5 + 5 * n + 2 * n)
-    assert tm.nx == m * n * 8 and tm.sizes["n_dynamic_eqs"] == 6 * m * n
-    assert tm.ng == m * (6 + 6 * n)
+    assert sp.ng == sp.sizes["nlp_constraints"] == m * (5 + 5 * nc + 2 * n)
+    assert tm.nx == m * n * 8 and tm.sizes["n_dynamic_eqs"] == 6 * m * nc
+    assert tm.ng == m * (6 + 6 * nc)
     jac = ca.Function("j", [sp.x, sp.p], [ca.jacobian(sp.g, sp.x)])
     assert jac.sparsity_out(0).nnz() == sp.sizes["nlp_nonzeros"]
 
@@ -38,9 +42,9 @@ def test_nlp_sizes_without_running():
     assert s["n_vehicles"] == 4 and s["nlp_variables"] == 4 * 7 * 7
 
 
-def _one_craft(n=7, H=0.5):
+def _one_craft(n=7, H=0.5, initial=False):
     coll = collocation("lgl", n)
-    ocp = osp.build(1, VP, coll, MpcConfig(n_points=n, horizon=H))
+    ocp = osp.build(1, VP, coll, MpcConfig(n_points=n, horizon=H, collocate_initial=initial))
     xi0 = np.array([[0.25, 0.0, 0.0, 0.05, 0.05]])
     p = ocp.params(xi0, np.full((1, n), 0.5), np.zeros((1, n)), np.full((1, n), 0.3))
     xi = np.zeros((1, n, 5)); xi[..., 0] = 0.3
@@ -48,19 +52,21 @@ def _one_craft(n=7, H=0.5):
     return ocp, p, ocp.pack(xi, U), coll
 
 
+@pytest.mark.parametrize("initial", [True, False])
 @pytest.mark.parametrize("name", ["ipopt", "sqp"])
-def test_solution_satisfies_the_spatial_dynamics(name):
+def test_solution_satisfies_the_spatial_dynamics(name, initial):
     from hoverform import spatial
-    ocp, p, x0, coll = _one_craft()
+    ocp, p, x0, coll = _one_craft(initial=initial)
     solver = make(SolverConfig(name=name))
     solver.build(ocp.nlp)
     res = solver.solve(p, x0)
     assert res.success, res.status
     xi, U = ocp.unpack(res.x)
     dxi = coll.derivative_matrix(0.5) @ xi[0]
-    for j in range(coll.n):
-        want = spatial.rates(xi[0, j], U[0, j], 0.5, VP)
-        assert np.allclose(dxi[j], want, atol=1e-5)
+    held = [np.allclose(dxi[j], spatial.rates(xi[0, j], U[0, j], 0.5, VP), atol=1e-5) for j in range(coll.n)]
+    assert all(held[1:])
+    if initial:
+        assert held[0]
     assert np.allclose(xi[0, 0], [0.25, 0.0, 0.0, 0.05, 0.05], atol=1e-8)
     assert np.all(U[0, :, 0] >= -1e-8) and np.all(np.abs(U[0, :, 1]) <= VP.tau2_max + 1e-8)
 
@@ -85,3 +91,25 @@ def test_unknown_solver_and_bad_qp():
     with pytest.raises(ConfigError, match="qpsol"):
         s.build(ocp.nlp)
     assert {"ipopt", "sqp"} <= set(REGISTRY)
+
+
+def test_initial_node_residual_makes_a_slow_craft_under_act():
+    """The issue's measured lead: one craft at u_0 = 0.05 m/s asked for 0.15 m/s (thesis weights).
+    With the B-8 residual at node 0 the first thrust is far weaker and the plan ends far slower."""
+    out = {}
+    for initial in (True, False):
+        coll = collocation("lgl", 5)
+        mpc = MpcConfig(n_points=5, K_u=1 / 12, K_U=0.01, K_dd=0.0, collocate_initial=initial, input_scale="si")
+        ocp = osp.build(1, VP, coll, mpc)
+        xi0 = np.array([[0.05, 0.0, 0.0, 0.0, 0.0]])
+        p = ocp.params(xi0, np.zeros((1, 5)), np.zeros((1, 5)), np.full((1, 5), 0.15))
+        xi = np.zeros((1, 5, 5)); xi[..., 0] = 0.05
+        U = np.zeros((1, 5, 2)); U[..., 0] = 0.2
+        s = make(SolverConfig(name="ipopt", tol=1e-9))
+        s.build(ocp.nlp)
+        r = s.solve(p, ocp.pack(xi, U))
+        assert r.success
+        xs, Us = ocp.unpack(r.x)
+        out[initial] = (Us[0, 0, 0], xs[0, -1, 0])
+    (tau_b8, u_b8), (tau_free, u_free) = out[True], out[False]
+    assert tau_free > 2 * tau_b8 and u_free > u_b8 + 0.05

@@ -92,14 +92,16 @@ REAL_POS = ["scenario.radius", "scenario.lead_in", "scenario.lead_out", "referen
             "reference.transition", "mpc.horizon", "mpc.sample_time", "mpc.sdot_min", "vehicle.m", "vehicle.Iz",
             "vehicle.du", "vehicle.dv", "vehicle.dr", "vehicle.tau1_max", "vehicle.tau2_max", "formation.spacing",
             "velocity_updater.t1", "velocity_updater.t2", "velocity_updater.K1_c", "solver.tol"]
-REAL_NONNEG = ["scenario.line_start_s", "mpc.K_d", "mpc.K_u", "mpc.K_U", "mpc.K_dd", "mpc.K_p", "vehicle.tau1_min"]
-NULLABLE_POS = ["mpc.time_horizon", "solver.time_cap"]
+REAL_NONNEG = ["scenario.line_start_s", "mpc.K_d", "mpc.K_u", "mpc.K_U", "mpc.K_dd", "mpc.K_p", "vehicle.tau1_min",
+               "velocity_updater.factor_min"]
+NULLABLE_POS = ["mpc.time_horizon", "solver.time_cap", "velocity_updater.factor_max"]
 REAL_OR_LIST = ["velocity_updater.K1", "velocity_updater.K2"]
 INTS = {"mpc.n_points": 2, "formation.size": 1, "solver.max_iter": 1, "solver.max_failures": 1,
         "plant.substeps": 1, "max_steps": 1}
 CHOICES = ["mpc.formulation", "mpc.nodes", "mpc.decomposition", "reference.offset", "formation.kind",
-           "scenario.initial", "velocity_updater.error"]
-BOOLS = ["mpc.warm_start", "velocity_updater.enabled", "scenario.fit_formation"]
+           "scenario.initial", "velocity_updater.error", "reference.speed", "mpc.input_scale"]
+BOOLS = ["mpc.warm_start", "velocity_updater.enabled", "scenario.fit_formation", "mpc.collocate_initial",
+         "velocity_updater.slow_shape"]
 POSES = ["scenario.start", "scenario.goal"]
 NAMES = ["scenario.name", "vehicle.name", "vehicle.source", "solver.name", "solver.label"]
 EVENTS = ["scenario.impulses", "scenario.failures"]
@@ -208,7 +210,7 @@ def _bad_for(path: str):
         return st.one_of(st.text(max_size=8), SCALARS, st.lists(SCALARS, max_size=2)).filter(
             lambda v: v not in ("spatial", "time", "lgl", "cgl", "lgr", "central", "per_vehicle", "exact",
                                 "approximated", "triangle", "line", "wedge", "grid", "column", "formation",
-                                "ekc", "along_track"))
+                                "ekc", "along_track", "rigid", "thesis", "si", "actuator"))
     if path in BOOLS:
         return SCALARS.filter(lambda v: not isinstance(v, bool))
     if path in POSES:

@@ -18,6 +18,8 @@ from ..config import SolverConfig
 
 
 FEAS_TOL = 1e-6
+#: statuses of a solve that stopped at its iteration or time limit (not converged)
+LIMIT_STATUSES = ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded")
 
 
 @dataclass
@@ -66,7 +68,12 @@ class Blocks:
 
 @dataclass
 class SolveResult:
-    """Outcome of one solve. ``solve_time``: wall clock (s) around the solver call."""
+    """Outcome of one solve. ``solve_time``: wall clock (s) around the solver call.
+
+    ``success``: the point is usable (converged, or stopped at a feasible point);
+    ``limit``: the solver stopped at its iteration or time limit, so the point is
+    not converged even when usable (counted as ``solver_unconverged``).
+    """
 
     x: np.ndarray
     f: float
@@ -76,6 +83,8 @@ class SolveResult:
     solve_time: float
     lam_x: np.ndarray | None = None
     lam_g: np.ndarray | None = None
+    limit: bool = False
+    rescued: bool = False     # set by the controller: a failed RTI step solved as a full NLP
 
     @property
     def finite(self) -> bool:
@@ -94,6 +103,10 @@ class Solver(ABC):
     @abstractmethod
     def build(self, nlp: NLP) -> None:
         """Create the solver for ``nlp`` (called once per run)."""
+
+    #: True for plug-ins that solve one QP per step (real-time iteration): when that QP
+    #: fails, the controller solves the full NLP of the same step before it falls back
+    one_qp = False
 
     @abstractmethod
     def solve(self, p: np.ndarray, x0: np.ndarray, lam_x0=None, lam_g0=None) -> SolveResult:
@@ -147,4 +160,5 @@ class CasadiNlpsol(Solver):
         return SolveResult(
             x=x, f=float(out["f"]), success=success, status=status,
             iterations=int(st.get("iter_count", -1)), solve_time=dt,
-            lam_x=np.asarray(out["lam_x"]).ravel(), lam_g=np.asarray(out["lam_g"]).ravel())
+            lam_x=np.asarray(out["lam_x"]).ravel(), lam_g=np.asarray(out["lam_g"]).ravel(),
+            limit=status in LIMIT_STATUSES)

@@ -26,6 +26,8 @@ from .. import codegen
 from .base import NLP, SolveResult, Solver
 
 BIG = 1e20  # stands for an infinite bound in the QP back ends
+#: QP back-end statuses of a QP stopped at its iteration limit
+QP_LIMIT_STATUSES = ("maximum iterations reached", "max_iter_reached", "MAX_ITER", "iteration limit")
 
 
 def to_csc(M: ca.DM | ca.Sparsity, values=None) -> sp.csc_matrix:
@@ -39,6 +41,7 @@ class RTI(Solver):
     """Linearise once, solve one convex QP (subclasses provide the QP)."""
 
     name = "rti"
+    one_qp = True
 
     def build(self, nlp: NLP) -> None:
         self.nlp = nlp
@@ -67,7 +70,7 @@ class RTI(Solver):
         t0 = time.perf_counter()
         x = np.asarray(x0, float)
         n_iter = 1 if self.started else int(self.cfg.options.get("init_iter", 30))
-        ok, status, iters = False, "not run", 0
+        ok, status, iters, limit = False, "not run", 0, n_iter > 1
         for _ in range(n_iter):
             g, Jnz, grad, _ = self.linearise(x, p)
             dz, ok, status, it = self.solve_qp(grad, Jnz, self.lbg - g, self.ubg - g, self.lbx - x, self.ubx - x)
@@ -77,11 +80,13 @@ class RTI(Solver):
                 break
             x = x + dz
             if np.max(np.abs(dz)) < 1e-9:
+                limit = False          # the first plan converged
                 break
         self.started = self.started or ok
         f = float(self.lin(x, p)[3]) if np.all(np.isfinite(x)) else float("nan")
+        limit = limit or status in QP_LIMIT_STATUSES
         return SolveResult(x=x, f=f, success=ok, status=status, iterations=iters,
-                           solve_time=time.perf_counter() - t0)
+                           solve_time=time.perf_counter() - t0, limit=bool(limit))
 
     # -- the QP back end ---------------------------------------------------------
     @abstractmethod

@@ -63,6 +63,7 @@ def step_function(x, p, f, g, lbx, ubx, lbg, ubg, qp: str, qp_opts: dict, use_co
 
 class RtiConic(Solver):
     name = "rti"
+    one_qp = True
 
     def build(self, nlp: NLP) -> None:
         self.nlp = nlp
@@ -96,9 +97,11 @@ class RtiConic(Solver):
         X = np.asarray(x0, float).reshape(n, nz).T
         P = np.asarray(p, float).reshape(n, npar).T
         n_iter = 1 if self.started else int(self.cfg.options.get("init_iter", 30))
+        limit = n_iter > 1
         for k in range(n_iter):
             X, self.lam_g, self.lam_x, f, viol, stepn = self.step(X, P, self.lam_g, self.lam_x)
             if float(ca.mmax(stepn)) < 1e-9:
+                limit = False          # the first plan converged
                 break
         x = np.asarray(X).T.ravel()
         v = float(ca.mmax(viol))
@@ -108,4 +111,4 @@ class RtiConic(Solver):
             self.lam_g, self.lam_x = np.zeros((ng, n)), np.zeros((nz, n))
         return SolveResult(x=x, f=float(ca.sum2(f)), success=ok,
                            status="qp solved" if ok else f"qp failed (violation {v:.3g})",
-                           iterations=k + 1, solve_time=time.perf_counter() - t0)
+                           iterations=k + 1, solve_time=time.perf_counter() - t0, limit=limit)

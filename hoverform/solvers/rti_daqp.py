@@ -27,8 +27,12 @@ REGULARISATION = 1e-8
 MAX_DENSE = 600       # variables of one dense block at most (an NLP without blocks is one block)
 
 
+ITERATION_LIMIT = -4  # DAQP's exit flag for a QP stopped at its iteration limit
+
+
 class RtiDaqp(Solver):
     name = "rti_daqp"
+    one_qp = True
 
     def build(self, nlp: NLP) -> None:
         try:
@@ -101,16 +105,20 @@ class RtiDaqp(Solver):
         X = np.asarray(x0, float).reshape(self.n, self.nz).copy()
         P = np.asarray(p, float).reshape(self.n, self.np_)
         n_iter = 1 if self.started else int(self.cfg.options.get("init_iter", 30))
-        f, flags, iters = float("nan"), [], 0
+        f, flags, iters, limit = float("nan"), [], 0, n_iter > 1
         for _ in range(n_iter):
             dz, f, flags, it = self._qp_step(X, P)
             iters += it
             X = X + dz
-            if not np.all(np.isfinite(dz)) or np.max(np.abs(dz)) < 1e-9:
+            if not np.all(np.isfinite(dz)):
+                break
+            if np.max(np.abs(dz)) < 1e-9:
+                limit = False          # the first plan converged
                 break
         ok = all(fl == 1 for fl in flags) and bool(np.all(np.isfinite(X)))
         self.started = self.started or ok
         bad = sorted({fl for fl in flags if fl != 1})
         return SolveResult(x=X.ravel(), f=f if ok else float("nan"), success=ok,
                            status="qp solved" if ok else f"daqp exit flags {bad}",
-                           iterations=iters, solve_time=time.perf_counter() - t0)
+                           iterations=iters, solve_time=time.perf_counter() - t0,
+                           limit=bool(limit or ITERATION_LIMIT in flags))
