@@ -209,7 +209,7 @@ class MpcConfig:
     sample_time: float = 0.2
     warm_start: bool = True
     K_d: float = 1.0
-    K_u: float = 0.3
+    K_u: float = 0.6
     K_U: float = 1e-4
     K_dd: float = 0.1
     K_p: float = 1.0

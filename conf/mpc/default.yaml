@@ -10,7 +10,7 @@ time_horizon: null
 sample_time: 0.2
 warm_start: true
 K_d: 1.0
-K_u: 0.3
+K_u: 0.6
 K_U: 0.0001
 K_dd: 0.1
 K_p: 1.0
