@@ -10,6 +10,15 @@ Families (every one starts at tau = -1, nodes ascending):
 - ``"lgr"`` Legendre-Gauss-Radau: -1 and the other roots of P_{N-1} + P_N;
   w_0 = 2/N^2, w_j = (1 - tau_j) / (N P_{N-1}(tau_j))^2; exact to degree 2N-2.
 
+Two textbook transcriptions leave the initial point out of the collocation
+points: the initial state is node 0 (weight 0, no dynamics there) and the
+other N - 1 nodes are the collocation points:
+
+- ``"lg"`` Legendre-Gauss: -1 and the N - 1 roots of P_{N-1} (the end point is
+  not a node); exact to degree 2N-3.
+- ``"radau"`` Radau IIA (flipped Radau): -1 and the N - 1 flipped LGR points,
+  which end at +1; exact to degree 2N-4 (N >= 3).
+
 A horizon of H metres of path starting at s0 maps to tau by
 s = s0 + (tau + 1) H / 2 (spec 12, erratum 8), so d/ds = (2/H) d/dtau and
 integral ds = (H/2) integral dtau. (The thesis's Table B-1 lists Legendre-Gauss
@@ -26,7 +35,9 @@ import numpy as np
 
 from .errors import ConfigError
 
-FAMILIES = ("lgl", "cgl", "lgr")
+FAMILIES = ("lgl", "cgl", "lgr", "lg", "radau")
+#: families whose node 0 (tau = -1) only carries the initial state: never a collocation point
+INITIAL_NOT_COLLOCATED = ("lg", "radau")
 MIN_POINTS, MAX_POINTS = 2, 40
 _NEWTON_MAX_ITER = 100
 
@@ -148,7 +159,17 @@ def _lgr(n: int) -> tuple[np.ndarray, np.ndarray]:
     return x, w
 
 
-_BUILDERS = {"lgl": _lgl, "cgl": _cgl, "lgr": _lgr}
+def _lg(n: int) -> tuple[np.ndarray, np.ndarray]:
+    x, w = np.polynomial.legendre.leggauss(n - 1)
+    return np.concatenate(([-1.0], x)), np.concatenate(([0.0], w))
+
+
+def _radau(n: int) -> tuple[np.ndarray, np.ndarray]:
+    x, w = _lgr(n - 1)
+    return np.concatenate(([-1.0], -x[::-1])), np.concatenate(([0.0], w[::-1]))
+
+
+_BUILDERS = {"lgl": _lgl, "cgl": _cgl, "lgr": _lgr, "lg": _lg, "radau": _radau}
 
 
 @dataclass(frozen=True, eq=False)
@@ -189,6 +210,10 @@ class Collocation:
             return 2 * n - 3
         if self.family == "lgr":
             return 2 * n - 2
+        if self.family == "lg":
+            return 2 * n - 3
+        if self.family == "radau":
+            return 2 * n - 4
         return n - 1 if n % 2 == 0 else n
 
     def nodes(self, s0: float, H: float) -> np.ndarray:
@@ -244,6 +269,7 @@ def collocation(family: str = "lgl", n: int = 5) -> Collocation:
         else:
             raise ConfigError("mpc.n_points", n, "must be an integer")
     n = int(n)
-    if not MIN_POINTS <= n <= MAX_POINTS:
-        raise ConfigError("mpc.n_points", n, f"must be in [{MIN_POINTS}, {MAX_POINTS}]")
+    lo = 3 if family == "radau" else MIN_POINTS
+    if not lo <= n <= MAX_POINTS:
+        raise ConfigError("mpc.n_points", n, f"must be in [{lo}, {MAX_POINTS}] for mpc.nodes={family}")
     return _build(family, n)

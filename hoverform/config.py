@@ -16,7 +16,7 @@ import numpy as np
 from .errors import ConfigError
 from .vehicle import VehicleParams
 
-NODE_FAMILIES = ("lgl", "cgl", "lgr")
+NODE_FAMILIES = ("lgl", "cgl", "lgr", "lg", "radau")
 OFFSETS = ("exact", "approximated")
 SPEEDS = ("rigid", "thesis")
 FORMULATIONS = ("spatial", "time")
@@ -228,6 +228,9 @@ class MpcConfig:
         check_real("mpc.sample_time", self.sample_time, positive=True)
         check_bool("mpc.warm_start", self.warm_start)
         check_bool("mpc.collocate_initial", self.collocate_initial)
+        if self.collocate_initial and self.nodes in ("lg", "radau"):
+            raise ConfigError("mpc.collocate_initial", True, f"mpc.nodes={self.nodes} has no collocation point "
+                              "at the initial node (its node 0 only carries the initial state)")
         check_choice("mpc.input_scale", self.input_scale, INPUT_SCALES)
         for name in ("K_d", "K_u", "K_U", "K_dd", "K_p"):
             check_real(f"mpc.{name}", getattr(self, name), nonneg=True)

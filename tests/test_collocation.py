@@ -11,11 +11,12 @@ from hypothesis import strategies as st
 from numpy.polynomial import Polynomial
 from numpy.polynomial import legendre as L
 
-from hoverform.collocation import FAMILIES, Collocation, collocation
+from hoverform.collocation import FAMILIES, INITIAL_NOT_COLLOCATED, Collocation, collocation
 from hoverform.errors import ConfigError
 
 SMALL_N = range(2, 13)
-CASES = [(f, n) for f in FAMILIES for n in SMALL_N]
+MIN_N = {"lgl": 2, "cgl": 2, "lgr": 2, "lg": 2, "radau": 3}
+CASES = [(f, n) for f in FAMILIES for n in SMALL_N if n >= MIN_N[f]]
 coef = st.floats(min_value=-1.0, max_value=1.0, allow_nan=False)
 
 
@@ -29,6 +30,10 @@ def _exact_monomial_integral(k: int) -> float:
 @pytest.mark.parametrize("family", FAMILIES)
 @pytest.mark.parametrize("n", [2, 3, 4, 5, 12, 25, 40])
 def test_nodes_ascending_start_at_minus_one(family, n):
+    if n < MIN_N[family]:
+        with pytest.raises(ConfigError, match="n_points"):
+            collocation(family, n)
+        return
     c = collocation(family, n)
     assert c.n == n and c.family == family
     assert c.tau[0] == -1.0
@@ -38,9 +43,14 @@ def test_nodes_ascending_start_at_minus_one(family, n):
         assert c.tau[-1] == 1.0
         np.testing.assert_allclose(c.tau, -c.tau[::-1], atol=1e-15)
         np.testing.assert_allclose(c.weights, c.weights[::-1], rtol=1e-13)
+    elif family == "radau":
+        assert c.tau[-1] == pytest.approx(1.0, abs=1e-15)
     else:
         assert c.tau[-1] < 1.0
-    assert np.all(c.weights > 0)
+    if family in INITIAL_NOT_COLLOCATED:      # node 0 only carries the initial state
+        assert c.weights[0] == 0.0 and np.all(c.weights[1:] > 0)
+    else:
+        assert np.all(c.weights > 0)
     assert c.weights.sum() == pytest.approx(2.0, rel=1e-13)
 
 
@@ -132,7 +142,7 @@ def test_D_not_exact_beyond_degree(family, n):
 
 
 @settings(max_examples=60, deadline=None)
-@given(family=st.sampled_from(FAMILIES), n=st.integers(2, 12), data=st.data())
+@given(family=st.sampled_from(FAMILIES), n=st.integers(3, 12), data=st.data())
 def test_D_exact_on_random_polynomials(family, n, data):
     c = collocation(family, n)
     p = Polynomial(data.draw(st.lists(coef, min_size=n, max_size=n)))
@@ -141,7 +151,7 @@ def test_D_exact_on_random_polynomials(family, n, data):
 
 def test_D_rows_sum_to_zero():
     for family in FAMILIES:
-        for n in (2, 5, 20, 40):
+        for n in (3, 5, 20, 40):
             assert np.max(np.abs(collocation(family, n).D.sum(axis=1))) < 1e-11
 
 
@@ -157,8 +167,9 @@ def test_D_lgl_n2():
 def test_quadrature_exact_to_degree_and_not_beyond(family, n):
     c = collocation(family, n)
     q = c.quadrature_degree
-    expected = {"lgl": 2 * n - 3, "lgr": 2 * n - 2, "cgl": n - 1 if n % 2 == 0 else n}[family]
-    assert q == expected and q >= n - 1
+    expected = {"lgl": 2 * n - 3, "lgr": 2 * n - 2, "cgl": n - 1 if n % 2 == 0 else n, "lg": 2 * n - 3,
+                "radau": 2 * n - 4}[family]
+    assert q == expected and q >= n - 2
     for k in range(q + 1):
         assert c.weights @ c.tau**k == pytest.approx(_exact_monomial_integral(k), abs=1e-13)
     # One degree beyond: P_{q+1} integrates to 0 on [-1, 1]; the rule misses it clearly.
@@ -167,7 +178,7 @@ def test_quadrature_exact_to_degree_and_not_beyond(family, n):
 
 
 @settings(max_examples=40, deadline=None)
-@given(family=st.sampled_from(FAMILIES), n=st.integers(2, 12), data=st.data())
+@given(family=st.sampled_from(FAMILIES), n=st.integers(3, 12), data=st.data())
 def test_quadrature_exact_on_random_polynomials(family, n, data):
     c = collocation(family, n)
     q = c.quadrature_degree
@@ -182,7 +193,7 @@ def test_quadrature_exact_on_random_polynomials(family, n, data):
 @settings(max_examples=60, deadline=None)
 @given(
     family=st.sampled_from(FAMILIES),
-    n=st.integers(2, 10),
+    n=st.integers(3, 10),
     s0=st.floats(-10.0, 10.0),
     H=st.floats(0.05, 5.0),
     data=st.data(),
@@ -191,7 +202,7 @@ def test_horizon_map_derivative_and_integral(family, n, s0, H, data):
     c = collocation(family, n)
     s = c.nodes(s0, H)
     assert s[0] == pytest.approx(s0, abs=1e-12)
-    if family != "lgr":
+    if family not in ("lgr", "lg"):      # their last node is not the end point
         assert s[-1] == pytest.approx(s0 + H, abs=1e-12)
     # Polynomial in s of degree <= N-1 (written about the horizon centre for conditioning).
     coeffs = data.draw(st.lists(coef, min_size=n, max_size=n))
@@ -218,7 +229,7 @@ def test_horizon_map_thesis_defaults():
 @settings(max_examples=60, deadline=None)
 @given(
     family=st.sampled_from(FAMILIES),
-    n=st.integers(2, 12),
+    n=st.integers(3, 12),
     data=st.data(),
 )
 def test_interpolation_reproduces_polynomials(family, n, data):

@@ -208,7 +208,7 @@ def _bad_for(path: str):
                          st.floats(allow_nan=True).filter(lambda f: not (math.isfinite(f) and f.is_integer())))
     if path in CHOICES:
         return st.one_of(st.text(max_size=8), SCALARS, st.lists(SCALARS, max_size=2)).filter(
-            lambda v: v not in ("spatial", "time", "lgl", "cgl", "lgr", "central", "per_vehicle", "exact",
+            lambda v: v not in ("spatial", "time", "lgl", "cgl", "lgr", "lg", "radau", "central", "per_vehicle", "exact",
                                 "approximated", "triangle", "line", "wedge", "grid", "column", "formation",
                                 "ekc", "along_track", "rigid", "thesis", "si", "actuator"))
     if path in BOOLS:

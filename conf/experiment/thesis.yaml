@@ -20,6 +20,19 @@ experiment:
       velocity_updater.enabled: true,false
     cases:                       # 4-2: the three test cases
       scenario: disturbance,line_start,failure
+    thesis_config:               # Table 4-2 weights with Algorithm 4 (velocity_updater=thesis), beside the defaults
+      mpc: thesis
+      velocity_updater: thesis
+      scenario: nominal,disturbance,line_start
+      solver: ipopt,sqp
+    transcription_b8:            # the dynamics collocated at node 0 too (B-8 as written)
+      mpc.collocate_initial: true
+      mpc.nodes: lgl,cgl,lgr
+      scenario: nominal,line_start
+    transcription:               # node 0 only carries the initial state (default), and the textbook
+      mpc.collocate_initial: false   # families whose initial point is no collocation point (lg, radau)
+      mpc.nodes: lgl,cgl,lgr,lg,radau
+      scenario: nominal,line_start
     size:                        # Table 3-1: NLP sizes, spatial vs time domain
       task: size
       formation.kind: line

@@ -3,7 +3,7 @@
 # (the thesis's own values: mpc=thesis). horizon in m (spatial formulation);
 # time_horizon in s for the time formulation (null: horizon / reference.u_ref).
 formulation: spatial    # spatial | time
-nodes: lgl              # lgl | cgl | lgr
+nodes: lgl              # lgl | cgl | lgr | lg | radau (the last two: node 0 is no collocation point)
 n_points: 7
 horizon: 0.5
 time_horizon: null
