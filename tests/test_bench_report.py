@@ -311,7 +311,9 @@ def test_speed_section(perf_report):
     assert "not measured: disturbance / ipopt" in targets            # scenarios the sweep lacks
     rt = sec.split("### Real time")[1].split("###")[0]
     failure = next(ln for ln in rt.splitlines() if ln.startswith("| failure"))
-    assert [c.strip() for c in failure.strip("|").split("|")][1:] == ["0", "37.5", "2", "87.5", "0", "1.50"]
+    # per solver: status, steps over Ts, max solve (ms), max formation error (m)
+    assert [c.strip() for c in failure.strip("|").split("|")][1:] == [
+        "ok", "0", "37.5", "0.0300", "ok", "2", "87.5", "0.0300", "ok", "0", "1.50", "0.0300"]
     breakdown = sec.split("### Time breakdown")[1]
     assert "rest of the loop (ms)" in breakdown and "| sqp " in breakdown
     assert "All runs stopped at the `max_steps` budget (30)" in nominal

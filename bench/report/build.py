@@ -132,12 +132,13 @@ class StudySpec:
     fig_name: str
     bound: bool = False       # draw the 5 cm bound (else Ts)
     log: bool = False
+    comparison: bool = False  # rows(study, comparison): qpbenchmark's success rate and shgeom
 
 
 STUDIES = (
     StudySpec("## 3. Solver comparison (4-1-2, nominal)", "solver", "the solver", thesis.SOLVERS,
               tables.solver_rows, "solve_time", "vc", "solve time (s)", "solve time per step",
-              "solver_solve_time", log=True),
+              "solver_solve_time", log=True, comparison=True),
     StudySpec("## 4. Velocity updater on/off (4-1-3, nominal)", "velocity_updater", "the velocity updater",
               thesis.UPDATER, tables.updater_rows, "formation_err", "max", "max formation error (m)",
               "formation error (max over members)", "updater_formation_err", bound=True),
@@ -147,6 +148,23 @@ STUDIES = (
 )
 
 
+#: what the two qpbenchmark columns of the solver tables mean
+COMPARISON_NOTE = (
+    f"*{tables.SUCCESS_LABEL}*: the share of control steps the solver solved and converged "
+    "(`solver_ok` and `solver_converged` of steps.parquet; `solver_ok` alone where a record has no "
+    "`solver_converged`; from the records' `solver_failures` and `solver_unconverged` where there is no "
+    f"steps table). *{tables.SHGEOM_LABEL}*: the shifted geometric mean of the per-step solve times, "
+    "exp(mean(log(t + sh))) - sh, over the lowest one among the runs of the same scenario and configuration, "
+    f"as qpbenchmark reports it (shift sh = {studies.SHGEOM_SHIFT_S:g} s, theirs; a step that was not a "
+    "success counts at the sample time Ts, or its own time if longer, as qpbenchmark counts an unsolved "
+    "problem at its time limit). 1 is the best; with sh = 10 s against millisecond solves the figure is "
+    "close to the ratio of mean solve times.")
+
+
+def _comparison(ctx: Ctx, st: studies.Study) -> dict:
+    return studies.compare(st, partial(load.steps, ctx.sweep))
+
+
 def section_study(ctx: Ctx, spec: StudySpec) -> str:
     out = [spec.title, ""]
     st = studies.study(ctx.df, "nominal", spec.column)
@@ -154,7 +172,10 @@ def section_study(ctx: Ctx, spec: StudySpec) -> str:
         return "\n".join(out + [_skip(f"no nominal runs differing only in {spec.what}")])
     rows = _rows_of(st)
     hline = (thesis.ERROR_BOUND_M, "5 cm bound") if spec.bound else _ts_line(rows)
-    out += [_machines_line(rows), f"Thesis {spec.claim}", "", fmt.table(spec.rows(st)), "",
+    table = spec.rows(st, _comparison(ctx, st)) if spec.comparison else spec.rows(st)
+    out += [_machines_line(rows), f"Thesis {spec.claim}", ""]
+    out += [COMPARISON_NOTE, ""] if spec.comparison else []
+    out += [fmt.table(table), "",
             _over_path_figure(ctx, st, spec.column_plotted, spec.how, spec.ylabel, spec.fig_title,
                               spec.fig_name, hline, spec.log)]
     return "\n".join(out)
@@ -344,14 +365,15 @@ def section_speed(ctx: Ctx) -> str:
             f"({', '.join(f'{t} s' for t in tables.distinct(rows, 'sample_time_s'))}). "
             f"*{tables.RATIO_LABEL}*: the median solve time of the same sweep's ipopt run with the same "
             "configuration over this solver's. The SNOPT row (nominal) is the thesis's Table 4-3, "
-            "measured on other hardware (mean and max only).", ""]
+            "measured on other hardware (mean and max only).", "", COMPARISON_NOTE, ""]
     targets, per_scenario = [], []
     for st in speed:
         ratios = {i: studies.ratio_to(ctx.df, g) for i, g in enumerate(st.groups)}
         targets += _speed_targets(st, ratios)
         scenario = _scenario(st)
         per_scenario += [f"### {scenario}", "",
-                         fmt.table(tables.speed_rows(st, ratios, context=scenario == "nominal")), ""]
+                         fmt.table(tables.speed_rows(st, ratios, context=scenario == "nominal",
+                                                     comparison=_comparison(ctx, st))), ""]
         per_scenario += _budget_note(st)
     by_scenario = {_scenario(st): st for st in speed}
     entries = [(sc, by_scenario.get(sc)) for sc in RT_SCENARIOS] + \

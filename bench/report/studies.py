@@ -309,3 +309,122 @@ def growth(s: Series, key: str = "solve_time_median_s", min_size: int = 16) -> t
         return None
     slope = np.polyfit(np.log(n[ok]), np.log(y[ok]), 1)[0]
     return float(slope), [int(v) for v in n[ok]]
+
+
+# ---------------------------------------------------------------- solver comparison (qpbenchmark)
+#: The shift of the shifted geometric mean of solve times, in seconds. qpbenchmark
+#: (github.com/qpsolvers/qpbenchmark) computes its runtime figure with
+#: ``shgeom(v, sh) = exp(mean(log(v + sh))) - sh`` (qpbenchmark/shgeom.py, which
+#: refuses sh < 1) and ``shift=10.0`` on runtimes in seconds
+#: (qpbenchmark/report.py, ``build_shgeom_df(metric="runtime", shift=10.0, ...)``;
+#: the report says "The shift is sh = 10"), counts an unsolved problem at the time
+#: limit, and divides every solver's mean by the best one's
+#: (results.py, ``get_shgeom_for_metric_and_settings``). We keep their definition
+#: and their shift. Against solve times of milliseconds a 10 s shift dominates:
+#: the figure is then close to the ratio of arithmetic means (failures counted at
+#: the time limit), not of geometric means.
+SHGEOM_SHIFT_S = 10.0
+
+
+def shifted_geometric_mean(values, shift: float = SHGEOM_SHIFT_S) -> float:
+    """qpbenchmark's shifted geometric mean ``exp(mean(log(v + shift))) - shift``
+    of nonnegative ``values`` (NaN when there are none)."""
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        return float("nan")
+    if (v < 0).any() or not np.isfinite(v).all():
+        raise ValueError("the shifted geometric mean takes finite nonnegative values")
+    if shift < 1.0:
+        raise ValueError(f"shift {shift} < 1 (qpbenchmark refuses it too)")
+    return float(np.exp(np.mean(np.log(v + shift))) - shift)
+
+
+def controller_steps(steps: pd.DataFrame) -> pd.DataFrame:
+    """One row per control step (the V_c row, craft 0, as hoverform.metrics counts them)."""
+    if "craft" in steps.columns:
+        steps = steps[steps["craft"] == 0]
+    return steps.drop_duplicates("step") if "step" in steps.columns else steps
+
+
+def step_success(steps: pd.DataFrame) -> pd.Series:
+    """Per control step: solved and converged. ``solver_converged`` where the
+    steps table has it, else ``solver_ok`` alone (older records)."""
+    ok = steps["solver_ok"].fillna(False).astype(bool) if "solver_ok" in steps.columns \
+        else pd.Series(True, index=steps.index)
+    if "solver_converged" in steps.columns:
+        ok &= steps["solver_converged"].fillna(False).astype(bool)
+    return ok
+
+
+def penalised_solve_times(steps: pd.DataFrame, time_limit: float) -> np.ndarray:
+    """Solve time of every step, a step that was not a success counted at
+    ``time_limit`` (or its own time, if longer), as qpbenchmark counts an
+    unsolved problem at its time limit."""
+    t = pd.to_numeric(steps["solve_time"], errors="coerce").to_numpy(dtype=float)
+    ok = step_success(steps).to_numpy()
+    t = np.where(np.isfinite(t), np.maximum(t, 0.0), time_limit)
+    return np.where(ok, t, np.maximum(t, time_limit))
+
+
+def _record_success(rows: pd.DataFrame) -> float | None:
+    """Success share from the records' counts: steps minus ``solver_failures``
+    minus ``solver_unconverged`` (solved but stopped short of convergence; 0
+    where the record predates it), over steps."""
+    if "n_steps" not in rows.columns or "solver_failures" not in rows.columns:
+        return None
+    n = pd.to_numeric(rows["n_steps"], errors="coerce")
+    fail = pd.to_numeric(rows["solver_failures"], errors="coerce")
+    unconv = pd.to_numeric(rows["solver_unconverged"], errors="coerce").fillna(0) \
+        if "solver_unconverged" in rows.columns else 0
+    good = (n - fail - unconv).clip(lower=0)
+    keep = n.gt(0) & fail.notna()
+    if not keep.any():
+        return None
+    return float(good[keep].sum() / n[keep].sum())
+
+
+@dataclass
+class Comparison:
+    """qpbenchmark's two figures for one group: success share of its steps and
+    the shifted geometric mean of its solve times over the best group's."""
+
+    success: float | None = None          # share in [0, 1]
+    shgeom_s: float | None = None         # shifted geometric mean (s)
+    shgeom_ratio: float | None = None     # over the best of its scenario and configuration
+
+
+def compare(st: Study, steps_of) -> dict[int, Comparison]:
+    """qpbenchmark's success rate and normalised shifted geometric mean of the
+    solve time, per group of ``st`` (keyed by group index). ``steps_of(job)``:
+    the job's steps table or None. The steps of a group's records are pooled;
+    success falls back to the records' counts where no steps table is readable.
+    The ratio is taken against the lowest mean among the groups of the same
+    configuration (the study's other varying columns), so per scenario."""
+    out: dict[int, Comparison] = {}
+    for i, g in enumerate(st.groups):
+        parts = []
+        for job, ts in zip(g.rows["_job"], pd.to_numeric(g.rows["sample_time_s"], errors="coerce")):
+            steps = steps_of(job)
+            if steps is not None and len(steps) and "solve_time" in steps.columns:
+                parts.append((controller_steps(steps), float(ts)))
+        c = Comparison()
+        if parts:
+            ok = np.concatenate([step_success(s).to_numpy() for s, _ in parts])
+            c.success = float(ok.mean()) if len(ok) else None
+            if all(np.isfinite(ts) for _, ts in parts):
+                c.shgeom_s = shifted_geometric_mean(
+                    np.concatenate([penalised_solve_times(s, ts) for s, ts in parts]))
+        else:
+            c.success = _record_success(g.rows)
+        out[i] = c
+    best: dict[str, float] = {}
+    for i, g in enumerate(st.groups):
+        v = out[i].shgeom_s
+        if v is not None and np.isfinite(v):
+            key = st.label(g, with_column=False)
+            best[key] = min(best.get(key, np.inf), v)
+    for i, g in enumerate(st.groups):
+        v, b = out[i].shgeom_s, best.get(st.label(g, with_column=False))
+        if v is not None and b is not None and b > 0:
+            out[i].shgeom_ratio = v / b
+    return out

@@ -142,11 +142,36 @@ def offset_rows(study: Study) -> list[dict]:
 
 
 # ---------------------------------------------------------------- studies
-def solver_rows(study: Study) -> list[dict]:
-    rows = [{**_base(study, g, "solver"), **cells(g, TIME),
+SUCCESS_LABEL = "success rate (%)"
+SHGEOM_LABEL = "solve time shgeom (× best)"
+
+
+def comparison_cells(c) -> dict:
+    """qpbenchmark's figures of one group (a :class:`studies.Comparison` or None)."""
+    success = None if c is None or c.success is None else 100 * c.success
+    return {SUCCESS_LABEL: fmt.num(success, 1), SHGEOM_LABEL: fmt.sig(None if c is None else c.shgeom_ratio)}
+
+
+def _with_comparison(cells_: dict, after: str, c) -> dict:
+    """``cells_`` with the comparison cells inserted after the column ``after``."""
+    out = {}
+    for k, v in cells_.items():
+        out[k] = v
+        if k == after:
+            out.update(comparison_cells(c))
+    return out
+
+
+def solver_rows(study: Study, comparison: dict | None = None) -> list[dict]:
+    """One row per solver; ``comparison``: group index -> :class:`studies.Comparison`
+    (success rate and shifted geometric mean beside the median)."""
+    comparison = comparison or {}
+    rows = [{**_base(study, g, "solver"),
+             **_with_comparison(cells(g, TIME), "median solve time (s)", comparison.get(i)),
              "solver failures": fmt.integer(g.figures.get("solver_failures")),
+             "solver unconverged": fmt.integer(g.figures.get("solver_unconverged")),
              **cells(g, ERRORS[:1] + ERRORS[2:3]),
-             "mean objective": fmt.num(g.figures.get("objective_mean"), 6)} for g in study.groups]
+             "mean objective": fmt.num(g.figures.get("objective_mean"), 6)} for i, g in enumerate(study.groups)]
     for offset, ref in thesis.TABLE_4_3.items():
         rows.append({"solver": f"SNOPT, {thesis.OFFSET_NAMES[offset]} (thesis, Table 4-3)",
                      "mean solve time (s)": fmt.num(ref["solve_time_mean_s"]),
@@ -218,16 +243,18 @@ SPEED_AFTER = [("iterations (mean)", "iterations_mean", partial(fmt.num, digits=
 RATIO_LABEL = "× faster than IPOPT"
 
 
-def speed_rows(study: Study, ratios: dict, context: bool = True) -> list[dict]:
-    """One row per solver (``ratios``: group index -> IPOPT median / this median),
-    then (``context``) the thesis's SNOPT figures as a row from other hardware."""
+def speed_rows(study: Study, ratios: dict, context: bool = True, comparison: dict | None = None) -> list[dict]:
+    """One row per solver (``ratios``: group index -> IPOPT median / this median;
+    ``comparison``: group index -> :class:`studies.Comparison`, shown beside the
+    median), then (``context``) the thesis's SNOPT figures as a row from other hardware."""
+    comparison = comparison or {}
     rows = []
     for i, g in enumerate(study.groups):
         row = {"solver": fmt.text(g.key["solver"])}
         if study.others:
             row["configuration"] = study.label(g, with_column=False)
         row.update({"runs": fmt.integer(g.figures["runs"]), "status": fmt.text(g.figures.get("status"))})
-        row.update(cells(g, SPEED))
+        row.update(_with_comparison(cells(g, SPEED), "solve median (ms)", comparison.get(i)))
         row[RATIO_LABEL] = fmt.sig(ratios.get(i))
         row.update(cells(g, SPEED_AFTER))
         rows.append(row)
@@ -261,10 +288,12 @@ def breakdown_rows(study: Study) -> list[dict]:
                  else 100 * float(b["solve"]) / float(b["step"]))
         label, config = fmt.text(g.key["solver"]), study.label(g, with_column=False)
         rows.append({"solver": f"{label} ({config})" if config else label,
+                     "status": fmt.text(g.figures.get("status")),
                      "parameters (ms)": fmt.ms(b["params"]), "solve (ms)": fmt.ms(b["solve"]),
                      "extract (ms)": fmt.ms(b["extract"]), "rest of the loop (ms)": fmt.ms(b["rest"]),
                      "whole step (ms)": fmt.ms(b["step"]),
-                     "solve share of the step": fmt.DASH if share is None else f"{fmt.sig(share, 2)} %"})
+                     "solve share of the step": fmt.DASH if share is None else f"{fmt.sig(share, 2)} %",
+                     "max formation error (m)": fmt.num(g.figures.get("formation_err_max_m"))})
     return rows
 
 
@@ -283,8 +312,10 @@ def realtime_rows(entries, solvers) -> tuple[list[dict], list]:
             for solver in solvers:
                 g = by_solver.get(solver)
                 f = g.figures if g is not None else {}
+                row[f"{solver}: status"] = fmt.text(f.get("status"))
                 row[f"{solver}: steps over Ts"] = fmt.integer(f.get("rt_violations"))
                 row[f"{solver}: max solve (ms)"] = fmt.ms(f.get("solve_time_max_s"))
+                row[f"{solver}: max formation error (m)"] = fmt.num(f.get("formation_err_max_m"))
                 viol = f.get("rt_violations")
                 verdicts.append((label, solver, None if fmt.missing(viol) else int(viol)))
             rows.append(row)
