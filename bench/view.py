@@ -8,9 +8,13 @@ its own entity subtree ``runs/<job folder>/...``, and sent with one blueprint:
 a column per run (the formation now, the trails so far, the formation error of
 every member), then the solve time of every run in one plot and the event logs
 in tabs. Each run is named by its overrides (the job's
-``.hydra/overrides.yaml``, else its folder name): the name titles its views and
-is logged at ``runs/<job>/meta/overrides``; the recording itself is named after
-the sweep and the filters.
+``.hydra/overrides.yaml``, else its folder name), with ``[unfinished]`` or
+``[partial: ...]`` after it when :func:`bench.rerun_log.recording_status` says
+its file is not complete: the name titles its views and is logged at
+``runs/<job>/meta/overrides``, the state at ``runs/<job>/meta/complete``. A
+recording that cannot be read at all is left out with a warning (an error when
+none can be read). The merged
+recording is named after the sweep and the filters.
 
 A viewer shows one recording at a time, so putting the runs side by side needs
 them in the same recording; their own ``run.rrd`` files are left as they are.
@@ -43,6 +47,7 @@ import pandas as pd
 import yaml
 
 from bench import records as rec
+from bench import rerun_log
 
 APPLICATION_ID = "hoverform-view"
 RUNS = "runs"
@@ -62,6 +67,7 @@ class Run:
     name: str
     prefix: str          # entity path of its subtree, without leading '/'
     status: str          # the record's status
+    recording: str       # bench.rerun_log.recording_status of its run.rrd
 
 
 # --------------------------------------------------------------------------- selection
@@ -160,8 +166,9 @@ def runs_of(sweep_dir: Path, filters: dict[str, list[str]]) -> list[Run]:
     for _, r in sel.iterrows():
         job = sweep_dir / str(r["job_dir"])
         if (job / rec.RRD_FILE).is_file():
-            out.append(Run(job, run_name(job), f"{RUNS}/{escape_entity_path_part(job.name)}",
-                           str(r["status"])))
+            state = rerun_log.recording_status(job / rec.RRD_FILE)
+            name = run_name(job) + ("" if state == rerun_log.COMPLETE else f" [{state}]")
+            out.append(Run(job, name, f"{RUNS}/{escape_entity_path_part(job.name)}", str(r["status"]), state))
     if not out:
         raise ViewError(f"none of the {len(sel)} selected run(s) of {str(sweep_dir)!r} has a "
                         f"{rec.RRD_FILE} (log_rerun=false?)")
@@ -192,7 +199,9 @@ def _run_chunks(path: Path):
             raise
         except Exception as exc:
             raise ViewError(f"{path}: unreadable recording ({' '.join(str(exc).split())})") from None
-    return [c for c in chunks if not c.entity_path.lstrip("/").startswith("__")]
+    # rerun's own entities stay out; the end mark is ours to give (see merged_stream)
+    return [c for c in chunks if not c.entity_path.lstrip("/").startswith("__")
+            and c.entity_path.lstrip("/") != rerun_log.COMPLETE_ENTITY]
 
 
 def blueprint(runs: list[Run]):
@@ -227,19 +236,32 @@ def recording_name(sweep_dir: Path, filters: dict[str, list[str]]) -> str:
 
 
 def merged_stream(sweep_dir: Path, runs: list[Run], filters: dict[str, list[str]], sinks):
-    """A recording stream that has sent every run's chunks under its prefix, the
-    run names and the blueprint to ``sinks`` (a callable setting them on the stream)."""
+    """(stream, runs shown): a recording stream that has sent every readable run's
+    chunks under its prefix, the run names and the blueprint to the sinks that
+    ``sinks(stream)`` sets. A run whose file cannot be read is left out with a
+    warning; ViewError when none can be read."""
     import rerun as rr
 
+    loaded = []
+    for r in runs:
+        try:
+            loaded.append((r, _run_chunks(r.job / rec.RRD_FILE)))
+        except ViewError as exc:
+            warnings.warn(f"{exc}; left out", RuntimeWarning, stacklevel=2)
+    if not loaded:
+        raise ViewError(f"no readable {rec.RRD_FILE} among the {len(runs)} selected run(s) of "
+                        f"{str(sweep_dir)!r}")
+    shown = [r for r, _ in loaded]
     stream = rr.RecordingStream(APPLICATION_ID)
     sinks(stream)
     stream.send_recording_name(recording_name(sweep_dir, filters))
-    stream.send_blueprint(blueprint(runs), make_active=True, make_default=True)
-    for r in runs:
-        chunks = _run_chunks(r.job / rec.RRD_FILE)
+    stream.send_blueprint(blueprint(shown), make_active=True, make_default=True)
+    for r, chunks in loaded:
         stream.send_chunks([c.with_entity_path(f"/{r.prefix}{c.entity_path}") for c in chunks])
         stream.log(f"{r.prefix}/meta/overrides", rr.TextDocument(r.name), static=True)
-    return stream
+        # the state bench.rerun_log gives the file (a reader may read past a cut)
+        stream.log(f"{r.prefix}/{rerun_log.COMPLETE_ENTITY}", rr.TextDocument(r.recording), static=True)
+    return stream, shown
 
 
 def save(sweep_dir: Path, filters: dict[str, list[str]], path: Path) -> list[Run]:
@@ -249,18 +271,18 @@ def save(sweep_dir: Path, filters: dict[str, list[str]], path: Path) -> list[Run
     runs = runs_of(sweep_dir, filters)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    stream = merged_stream(sweep_dir, runs, filters, lambda s: s.set_sinks(rr.FileSink(str(path))))
+    stream, shown = merged_stream(sweep_dir, runs, filters, lambda s: s.set_sinks(rr.FileSink(str(path))))
     stream.flush()
     stream.disconnect()
-    return runs
+    return shown
 
 
 def show(sweep_dir: Path, filters: dict[str, list[str]], port: int = 9876) -> list[Run]:
     """Spawn a viewer and stream the merged recording of the selected runs to it."""
     runs = runs_of(sweep_dir, filters)
-    stream = merged_stream(sweep_dir, runs, filters, lambda s: s.spawn(port=port))
+    stream, shown = merged_stream(sweep_dir, runs, filters, lambda s: s.spawn(port=port))
     stream.flush()
-    return runs
+    return shown
 
 
 # --------------------------------------------------------------------------- CLI

@@ -355,3 +355,97 @@ def test_scaling_superlinear_and_too_few_sizes(tmp_path):
         _scaling_job(d2, "rti_daqp", "spatial", m, 1e-4 * m)
     md2 = build([d2]).read_text()
     assert "Growth: not fitted" in md2 and "grows at most linearly" not in md2
+
+
+# ---------------------------------------------------------------- qpbenchmark's figures
+def test_shifted_geometric_mean_is_qpbenchmarks():
+    from scipy.stats import gmean
+
+    from bench.report.studies import SHGEOM_SHIFT_S, shifted_geometric_mean
+    v = np.array([0.001, 0.004, 0.2, 3.0])
+    assert SHGEOM_SHIFT_S == 10.0
+    assert shifted_geometric_mean(v) == pytest.approx(gmean(v + 10.0) - 10.0, rel=1e-12)
+    assert shifted_geometric_mean(v, 1.0) == pytest.approx(gmean(v + 1.0) - 1.0, rel=1e-12)
+    assert shifted_geometric_mean([2.5, 2.5]) == pytest.approx(2.5)
+    with pytest.raises(ValueError):
+        shifted_geometric_mean(v, 0.5)                  # qpbenchmark refuses sh < 1
+    with pytest.raises(ValueError):
+        shifted_geometric_mean([-1.0, 1.0])
+
+
+def _expected_shgeom(steps: pd.DataFrame, ts: float) -> float:
+    """Independent of the report's code: penalise the steps that are not a success
+    at max(t, Ts), then scipy's geometric mean of t + 10 s, minus 10 s."""
+    from scipy.stats import gmean
+    per = steps[steps["craft"] == 0]
+    ok = per["solver_ok"].astype(bool)
+    if "solver_converged" in per.columns:
+        ok &= per["solver_converged"].astype(bool)
+    t = np.where(ok, per["solve_time"], np.maximum(per["solve_time"], ts))
+    return float(gmean(t + 10.0) - 10.0)
+
+
+@pytest.fixture(scope="module")
+def qp_report(tmp_path_factory):
+    d = tmp_path_factory.mktemp("qp") / "sweep"
+    fast = _steps(solve=0.004)
+    fast["solver_converged"] = True
+    unconv = _steps(solve=0.002)                        # fastest, but 3 of 30 steps unconverged
+    unconv["solver_converged"] = ~unconv["step"].isin([4, 9, 20])
+    older = _steps(solve=0.010)                         # an older steps table: no solver_converged
+    older.loc[older["step"].isin([1, 2, 3, 5, 8, 13]), "solver_ok"] = False
+    extra = {"study": "solvers", "experiment": "speed", "max_steps": 30}
+    _job(d, "solvers_ipopt", older, solver="ipopt", solve_time_median_s=0.010, solver_failures=6,
+         formation_err_max_m=0.0123, **extra)
+    _job(d, "solvers_sqp", fast, solver="sqp", solve_time_median_s=0.004, solver_unconverged=0, **extra)
+    _job(d, "solvers_rti_daqp", unconv, solver="rti_daqp", solve_time_median_s=0.002,
+         solver_unconverged=3, **extra)
+    # no steps table: success from the records' counts, no shifted geometric mean
+    _job(d, "solvers_osqp", None, solver="rti_osqp", solve_time_median_s=0.003, solver_failures=2,
+         solver_unconverged=1, status="failed", error="RuntimeError: boom", **extra)
+    path = build([d], d.parent / "out")
+    exp = {name: _expected_shgeom(s, 0.2) for name, s in
+           (("ipopt", older), ("sqp", fast), ("rti_daqp", unconv))}
+    return path.read_text(), exp
+
+
+def _table(block: str, first: str) -> dict:
+    """{first cell: {column: cell}} of the first markdown table in ``block`` whose header starts with ``first``."""
+    lines = [ln for ln in block.splitlines() if ln.startswith("|")]
+    start = next(i for i, ln in enumerate(lines) if ln.split("|")[1].strip() == first)
+    cols = [c.strip() for c in lines[start].strip("|").split("|")]
+    rows = {}
+    for ln in lines[start + 2:]:
+        cells = [c.strip() for c in ln.strip("|").split("|")]
+        if len(cells) != len(cols):
+            break
+        rows[cells[0]] = dict(zip(cols, cells))
+    return rows
+
+
+def test_success_rate_and_shgeom_in_the_solver_tables(qp_report):
+    from bench.report import fmt
+    md, exp = qp_report
+    best = min(exp.values())
+    for section, head, key, median in (
+            (md.split("## 3. Solver")[1].split("## 4.")[0], "solver", "solver={}", "median solve time (s)"),
+            (md.split("## 7. Speed")[1].split("### nominal")[1].split("###")[0], "solver", "{}",
+             "solve median (ms)")):
+        assert "qpbenchmark" in section or "qpbenchmark" in md.split("## 7. Speed")[1]
+        rows = _table(section, head)
+        cols = list(next(iter(rows.values())))
+        # beside the medians, and every row keeps its status and max formation error
+        i = cols.index(median)
+        assert cols[i + 1:i + 3] == ["success rate (%)", "solve time shgeom (× best)"]
+        assert "status" in cols and "max formation error (m)" in cols
+        sqp, rti, ipopt, osqp = (rows[key.format(s)] for s in ("sqp", "rti_daqp", "ipopt", "rti_osqp"))
+        assert sqp["success rate (%)"] == "100.0"
+        assert rti["success rate (%)"] == "90.0"            # solver_converged read where present
+        assert ipopt["success rate (%)"] == "80.0"          # solver_ok alone where absent
+        assert osqp["success rate (%)"] == "90.0"           # (30 - 2 - 1) / 30 from the record
+        assert osqp["solve time shgeom (× best)"] == "—" and osqp["status"] == "failed"
+        for name, row in (("sqp", sqp), ("rti_daqp", rti), ("ipopt", ipopt)):
+            assert row["solve time shgeom (× best)"] == fmt.sig(exp[name] / best), name
+        # the fastest median is not the best shgeom: its unconverged steps count at Ts
+        assert sqp["solve time shgeom (× best)"] == "1.00" and rti[median] < sqp[median]
+        assert ipopt["max formation error (m)"] == "0.0123"
