@@ -8,13 +8,15 @@ its own entity subtree ``runs/<job folder>/...``, and sent with one blueprint:
 a column per run (the formation now, the trails so far, the formation error of
 every member), then the solve time of every run in one plot and the event logs
 in tabs. Each run is named by its overrides (the job's
-``.hydra/overrides.yaml``, else its folder name), with ``[unfinished]`` or
+``.hydra/overrides.yaml``, else its folder name): those that set it apart from
+the other selected runs (``solver=sqp``), with ``[unfinished]`` or
 ``[partial: ...]`` after it when :func:`bench.rerun_log.recording_status` says
-its file is not complete: the name titles its views and is logged at
-``runs/<job>/meta/overrides``, the state at ``runs/<job>/meta/complete``. A
+its file is not complete. The name titles its views and is logged at
+``runs/<job>/meta/name``, all its overrides at ``runs/<job>/meta/overrides``,
+the state at ``runs/<job>/meta/complete``. A
 recording that cannot be read at all is left out with a warning (an error when
 none can be read). The merged
-recording is named after the sweep and the filters.
+recording is named after the sweep, the filters and the overrides the runs share.
 
 A viewer shows one recording at a time, so putting the runs side by side needs
 them in the same recording; their own ``run.rrd`` files are left as they are.
@@ -61,10 +63,11 @@ class ViewError(ValueError):
 
 @dataclass(frozen=True)
 class Run:
-    """One selected job: its folder, its name (overrides) and its entity subtree."""
+    """One selected job: its folder, its name, its overrides and its entity subtree."""
 
     job: Path
-    name: str
+    name: str            # the overrides that set it apart from the other selected runs
+    overrides: tuple     # all its overrides (empty without .hydra/overrides.yaml)
     prefix: str          # entity path of its subtree, without leading '/'
     status: str          # the record's status
     recording: str       # bench.rerun_log.recording_status of its run.rrd
@@ -144,9 +147,12 @@ def overrides_of(job: Path) -> list[str]:
     return [str(o) for o in items if not str(o).lstrip("+~").startswith(("hydra.", "hydra/"))]
 
 
-def run_name(job: Path) -> str:
-    """What a run is called in the viewer: its overrides, else its folder name."""
-    return " ".join(overrides_of(job)) or job.name
+def common_overrides(lists) -> list[str]:
+    """The overrides every one of ``lists`` has (none for fewer than two), in the first's order."""
+    lists = [list(x) for x in lists]
+    if len(lists) < 2:
+        return []
+    return [o for o in lists[0] if all(o in x for x in lists[1:])]
 
 
 def runs_of(sweep_dir: Path, filters: dict[str, list[str]]) -> list[Run]:
@@ -162,13 +168,17 @@ def runs_of(sweep_dir: Path, filters: dict[str, list[str]]) -> list[Run]:
     sel = select(df, filters, repr(str(sweep_dir)))
     from rerun import escape_entity_path_part
 
+    jobs = [sweep_dir / str(j) for j in sel["job_dir"] if (sweep_dir / str(j) / rec.RRD_FILE).is_file()]
+    statuses = dict(zip(sel["job_dir"].astype(str), sel["status"].astype(str)))
+    lists = {job: overrides_of(job) for job in jobs}
+    common = common_overrides(lists.values())
     out = []
-    for _, r in sel.iterrows():
-        job = sweep_dir / str(r["job_dir"])
-        if (job / rec.RRD_FILE).is_file():
-            state = rerun_log.recording_status(job / rec.RRD_FILE)
-            name = run_name(job) + ("" if state == rerun_log.COMPLETE else f" [{state}]")
-            out.append(Run(job, name, f"{RUNS}/{escape_entity_path_part(job.name)}", str(r["status"]), state))
+    for job in jobs:
+        state = rerun_log.recording_status(job / rec.RRD_FILE)
+        own = " ".join(o for o in lists[job] if o not in common) or " ".join(lists[job]) or job.name
+        name = own + ("" if state == rerun_log.COMPLETE else f" [{state}]")
+        out.append(Run(job, name, tuple(lists[job]),
+                       f"{RUNS}/{escape_entity_path_part(job.name)}", statuses[job.name], state))
     if not out:
         raise ViewError(f"none of the {len(sel)} selected run(s) of {str(sweep_dir)!r} has a "
                         f"{rec.RRD_FILE} (log_rerun=false?)")
@@ -230,9 +240,12 @@ def blueprint(runs: list[Run]):
                          collapse_panels=False)
 
 
-def recording_name(sweep_dir: Path, filters: dict[str, list[str]]) -> str:
+def recording_name(sweep_dir: Path, filters: dict[str, list[str]], runs: list[Run]) -> str:
+    """``sweep NAME (filters): the overrides every run shares``."""
     shown = " ".join(f"{k}={','.join(v)}" for k, v in filters.items())
-    return f"sweep {Path(sweep_dir).name}" + (f" ({shown})" if shown else "")
+    common = common_overrides(r.overrides for r in runs)
+    return f"sweep {Path(sweep_dir).name}" + (f" ({shown})" if shown else "") + (
+        f": {' '.join(common)}" if common else "")
 
 
 def merged_stream(sweep_dir: Path, runs: list[Run], filters: dict[str, list[str]], sinks):
@@ -254,11 +267,13 @@ def merged_stream(sweep_dir: Path, runs: list[Run], filters: dict[str, list[str]
     shown = [r for r, _ in loaded]
     stream = rr.RecordingStream(APPLICATION_ID)
     sinks(stream)
-    stream.send_recording_name(recording_name(sweep_dir, filters))
+    stream.send_recording_name(recording_name(sweep_dir, filters, shown))
     stream.send_blueprint(blueprint(shown), make_active=True, make_default=True)
     for r, chunks in loaded:
         stream.send_chunks([c.with_entity_path(f"/{r.prefix}{c.entity_path}") for c in chunks])
-        stream.log(f"{r.prefix}/meta/overrides", rr.TextDocument(r.name), static=True)
+        stream.log(f"{r.prefix}/meta/name", rr.TextDocument(r.name), static=True)
+        stream.log(f"{r.prefix}/meta/overrides", rr.TextDocument(" ".join(r.overrides) or r.job.name),
+                   static=True)
         # the state bench.rerun_log gives the file (a reader may read past a cut)
         stream.log(f"{r.prefix}/{rerun_log.COMPLETE_ENTITY}", rr.TextDocument(r.recording), static=True)
     return stream, shown

@@ -49,10 +49,12 @@ def read_back(path: Path) -> dict:
     entities = {c.entity_path.lstrip("/") for c in chunks}
     runs = sorted({e.split("/")[1] for e in entities if e.startswith("runs/")})
     texts = _texts(chunks, ":text")
-    names = {r: texts[f"/runs/{r}/meta/overrides"][-1] for r in runs}
+    names = {r: texts[f"/runs/{r}/meta/name"][-1] for r in runs}
+    overrides = {r: texts[f"/runs/{r}/meta/overrides"][-1] for r in runs}
     views = [n for ns in _texts(reader.store(store=bps[0]).stream().to_chunks(), ":display_name").values()
              for n in ns] if bps else []
     return {"recordings": recs, "blueprints": bps, "entities": entities, "runs": runs, "names": names,
+            "overrides": overrides,
             "recording_name": _texts(chunks, "RecordingInfo:name").get("/__properties", []), "views": views,
             "complete": {r: texts.get(f"/runs/{r}/meta/complete", []) for r in runs}}
 
@@ -65,8 +67,10 @@ def test_save_merges_every_run_under_its_name(sweep, tmp_path, capsys):
     assert len(got["recordings"]) == 1 and got["recordings"][0].application_id == "hoverform-view"
     assert len(got["blueprints"]) == 1
     assert set(got["runs"]) == JOBS
-    assert got["names"]["solver-sqp_mpc.n_points-4"] == "solver=sqp mpc.n_points=4 max_steps=3"
-    assert got["recording_name"] == [f"sweep {sweep.name}"]
+    # named by the overrides that set a run apart; all of them logged beside; the shared ones name the recording
+    assert got["names"]["solver-sqp_mpc.n_points-4"] == "solver=sqp mpc.n_points=4"
+    assert got["overrides"]["solver-sqp_mpc.n_points-4"] == "solver=sqp mpc.n_points=4 max_steps=3"
+    assert got["recording_name"] == [f"sweep {sweep.name}: max_steps=3"]
     for job in JOBS:
         # each run's own entities, under its prefix, as bench.rerun_log wrote them
         for entity in ("world/craft/pose", "world/path", "plots/solve_time", "plots/formation_err",
@@ -82,12 +86,16 @@ def test_save_merges_every_run_under_its_name(sweep, tmp_path, capsys):
 def test_filters_select_runs(sweep, tmp_path):
     one = tmp_path / "one.rrd"
     assert main([str(sweep), "solver=sqp", "n_points=3", "--save", str(one)]) == 0
-    assert read_back(one)["runs"] == ["solver-sqp_mpc.n_points-3"]
+    got = read_back(one)
+    assert got["runs"] == ["solver-sqp_mpc.n_points-3"]
+    assert got["names"] == {"solver-sqp_mpc.n_points-3": "solver=sqp mpc.n_points=3 max_steps=3"}   # alone: all
     both = tmp_path / "both.rrd"
     assert main([str(sweep), "n_points=4", "solver=ipopt,sqp", "warm_start=true", "--save", str(both)]) == 0
     got = read_back(both)
     assert got["runs"] == ["solver-ipopt_mpc.n_points-4", "solver-sqp_mpc.n_points-4"]
-    assert got["recording_name"] == [f"sweep {sweep.name} (n_points=4 solver=ipopt,sqp warm_start=true)"]
+    assert got["names"] == {"solver-ipopt_mpc.n_points-4": "solver=ipopt", "solver-sqp_mpc.n_points-4": "solver=sqp"}
+    assert got["recording_name"] == [
+        f"sweep {sweep.name} (n_points=4 solver=ipopt,sqp warm_start=true): mpc.n_points=4 max_steps=3"]
 
 
 @pytest.mark.parametrize("argv, words", [
