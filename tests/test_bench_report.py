@@ -316,6 +316,8 @@ def test_speed_section(perf_report):
         "ok", "0", "37.5", "0.0300", "ok", "2", "87.5", "0.0300", "ok", "0", "1.50", "0.0300"]
     breakdown = sec.split("### Time breakdown")[1]
     assert "rest of the loop (ms)" in breakdown and "| sqp " in breakdown
+    head = next(ln for ln in breakdown.splitlines() if ln.startswith("| solver "))
+    assert "| status " in head and "| max formation error (m) " in head
     assert "All runs stopped at the `max_steps` budget (30)" in nominal
     figs = path.parent / "figures"
     for name in ("speed_breakdown.png", "speed_solve_time.png"):
