@@ -381,8 +381,8 @@ def _expected_shgeom(steps: pd.DataFrame, ts: float) -> float:
     from scipy.stats import gmean
     per = steps[steps["craft"] == 0]
     ok = per["solver_ok"].astype(bool)
-    if "solver_converged" in per.columns:
-        ok &= per["solver_converged"].astype(bool)
+    if "solver_result" in per.columns:
+        ok &= per["solver_result"].isin(["converged", "rescued", "none"])
     t = np.where(ok, per["solve_time"], np.maximum(per["solve_time"], ts))
     return float(gmean(t + 10.0) - 10.0)
 
@@ -391,10 +391,10 @@ def _expected_shgeom(steps: pd.DataFrame, ts: float) -> float:
 def qp_report(tmp_path_factory):
     d = tmp_path_factory.mktemp("qp") / "sweep"
     fast = _steps(solve=0.004)
-    fast["solver_converged"] = True
+    fast["solver_result"] = "converged"
     unconv = _steps(solve=0.002)                        # fastest, but 3 of 30 steps unconverged
-    unconv["solver_converged"] = ~unconv["step"].isin([4, 9, 20])
-    older = _steps(solve=0.010)                         # an older steps table: no solver_converged
+    unconv["solver_result"] = np.where(unconv["step"].isin([4, 9, 20]), "unconverged", "converged")
+    older = _steps(solve=0.010)                         # an older steps table: no solver_result
     older.loc[older["step"].isin([1, 2, 3, 5, 8, 13]), "solver_ok"] = False
     extra = {"study": "solvers", "experiment": "speed", "max_steps": 30}
     _job(d, "solvers_ipopt", older, solver="ipopt", solve_time_median_s=0.010, solver_failures=6,
@@ -442,7 +442,7 @@ def test_success_rate_and_shgeom_in_the_solver_tables(qp_report):
         assert "status" in cols and "max formation error (m)" in cols
         sqp, rti, ipopt, osqp = (rows[key.format(s)] for s in ("sqp", "rti_daqp", "ipopt", "rti_osqp"))
         assert sqp["success rate (%)"] == "100.0"
-        assert rti["success rate (%)"] == "90.0"            # solver_converged read where present
+        assert rti["success rate (%)"] == "90.0"            # solver_result read where present
         assert ipopt["success rate (%)"] == "80.0"          # solver_ok alone where absent
         assert osqp["success rate (%)"] == "90.0"           # (30 - 2 - 1) / 30 from the record
         assert osqp["solve time shgeom (× best)"] == "—" and osqp["status"] == "failed"

@@ -151,8 +151,8 @@ STUDIES = (
 #: what the two qpbenchmark columns of the solver tables mean
 COMPARISON_NOTE = (
     f"*{tables.SUCCESS_LABEL}*: the share of control steps the solver solved and converged "
-    "(`solver_ok` and `solver_converged` of steps.parquet; `solver_ok` alone where a record has no "
-    "`solver_converged`; from the records' `solver_failures` and `solver_unconverged` where there is no "
+    "(`solver_ok` and `solver_result` of steps.parquet; `solver_ok` alone where a record has no "
+    "`solver_result`; from the records' `solver_failures` and `solver_unconverged` where there is no "
     f"steps table). *{tables.SHGEOM_LABEL}*: the shifted geometric mean of the per-step solve times, "
     "exp(mean(log(t + sh))) - sh, over the lowest one among the runs of the same scenario and configuration, "
     f"as qpbenchmark reports it (shift sh = {studies.SHGEOM_SHIFT_S:g} s, theirs; a step that was not a "

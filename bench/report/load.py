@@ -21,7 +21,7 @@ from bench import records as rec
 #: the columns of steps.parquet the report reads (those present are read)
 STEP_READ = ("step", "t", "craft", "virtual", "s", "d", "e_psi", "x", "y", "psi", "u", "v",
              "tau1", "tau2", "d_ref", "u_r", "u_rf", "lat_err", "ekc", "formation_err",
-             "solve_time", "iterations", "solver_ok", "solver_converged", "objective", "mode", "stalled")
+             "solve_time", "iterations", "solver_ok", "solver_result", "objective", "mode", "stalled")
 
 
 class ReportWarning(UserWarning):

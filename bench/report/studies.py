@@ -347,12 +347,14 @@ def controller_steps(steps: pd.DataFrame) -> pd.DataFrame:
 
 
 def step_success(steps: pd.DataFrame) -> pd.Series:
-    """Per control step: solved and converged. ``solver_converged`` where the
-    steps table has it, else ``solver_ok`` alone (older records)."""
+    """Per control step: solved and converged. ``solver_result`` where the steps
+    table has it (converged, or a failed RTI QP rescued by the full NLP; braking
+    after OFF is no solve and counts as none), else ``solver_ok`` alone (older records)."""
     ok = steps["solver_ok"].fillna(False).astype(bool) if "solver_ok" in steps.columns \
         else pd.Series(True, index=steps.index)
-    if "solver_converged" in steps.columns:
-        ok &= steps["solver_converged"].fillna(False).astype(bool)
+    if "solver_result" in steps.columns:
+        res = steps["solver_result"]
+        ok &= res.isin(("converged", "rescued", "none")) | res.isna()     # NaN: a record without the column
     return ok
 
 
