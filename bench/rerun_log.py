@@ -373,24 +373,94 @@ def _json_scalars(d: dict) -> str:
 
 
 # -- reading -----------------------------------------------------------------------
-def _reader(path: Path) -> tuple[RrdReader, bool]:
-    """Open ``path``; second item: the file has its footer (closed properly)."""
+# Whether a recording is whole is decided here, from the file's framing, not by
+# the reader: rerun's readers grew lenient (0.46 reads a file cut in half up to
+# its last whole message, with a log line only). The framing is the same in every
+# rerun-sdk we support (0.38 to 0.46; CI runs tests/test_bench_rerun.py on both
+# ends): a stream header (b"RRF2", 4 version bytes, 4 option bytes); messages of
+# a 16-byte header (kind, length: little-endian u64) and ``length`` bytes, the
+# last one the end-of-stream marker (kind 0, carrying the footer's manifest);
+# then the 32-byte stream footer (offset and length of that manifest, u64 each;
+# a u32 checksum; b"RRF2FOOT"; a u32 version), which every supported writer
+# writes on close. A file may hold several such streams one after another.
+_STREAM_MAGIC = b"RRF2"
+_STREAM_HEADER = 12
+_MSG_HEADER = 16
+_MSG_END = 0
+_FOOTER_MAGIC = b"RRF2FOOT"
+_STREAM_FOOTER = 32
+
+
+class _Framing:
+    """What :func:`_check_framing` found: ``error`` (the file is broken: cut
+    inside a message or its footer, or not a recording), else ``ended`` (every
+    stream has its end marker and footer; False: cut at a message boundary)."""
+
+    def __init__(self, error: str | None = None, ended: bool = False):
+        self.error, self.ended = error, ended
+
+
+def _check_framing(path: Path) -> _Framing:
+    """Walk the message frames of ``path`` without decoding them (see above)."""
+    data = Path(path).read_bytes()
+    if not data:
+        return _Framing("empty file")
+    off, ended = 0, False
+    while off < len(data):
+        if len(data) - off < _STREAM_HEADER or data[off:off + 4] != _STREAM_MAGIC:
+            what = "not a rerun recording" if off == 0 else f"garbage after the stream end at byte {off}"
+            return _Framing(f"{what} (no RRF2 stream header)")
+        off += _STREAM_HEADER
+        ended = False
+        while off < len(data):
+            if len(data) - off < _MSG_HEADER:
+                return _Framing(f"truncated: {len(data) - off} bytes of a message header at byte {off}")
+            kind = int.from_bytes(data[off:off + 8], "little")
+            length = int.from_bytes(data[off + 8:off + 16], "little")
+            start, off = off + _MSG_HEADER, off + _MSG_HEADER + length
+            if off > len(data):
+                return _Framing(f"truncated: a message of {length} bytes at byte {start - _MSG_HEADER} "
+                                f"runs {off - len(data)} bytes past the end")
+            if kind == _MSG_END:
+                ended = True
+                break
+        if not ended:
+            return _Framing(ended=False)                    # cut at a message boundary: no end marker
+        rest = data[off:off + _STREAM_FOOTER]
+        if len(rest) == _STREAM_FOOTER and rest[20:28] == _FOOTER_MAGIC:
+            if (int.from_bytes(rest[0:8], "little"), int.from_bytes(rest[8:16], "little")) != (start, length):
+                return _Framing(f"the stream footer at byte {off} does not point at the end marker")
+            off += _STREAM_FOOTER
+        elif not rest or rest[:4] == _STREAM_MAGIC:          # every rerun we support writes one
+            return _Framing(f"truncated: no stream footer after the end marker at byte {off}")
+        elif len(rest) < _STREAM_FOOTER:
+            return _Framing(f"truncated: {len(rest)} of the {_STREAM_FOOTER} bytes of the stream footer")
+        else:
+            return _Framing(f"garbage after the stream end at byte {off}")
+    return _Framing(ended=ended)
+
+
+def _reader(path: Path, framing: _Framing | None = None) -> RrdReader:
+    """Open ``path``, a whole recording (see :func:`_check_framing`), else raise
+    :class:`RecordingError`."""
     path = Path(path)
     if not path.is_file():
         raise RecordingError(f"{path}: no such recording")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            reader = RrdReader(path)
-        except Exception as exc:
-            raise RecordingError(f"{path}: {' '.join(str(exc).split())}") from None
-    footer = not any("footer" in str(w.message) for w in caught)
-    return reader, footer
-
-
-def _chunks(reader: RrdReader, footer: bool, content=None) -> list:
+    framing = framing or _check_framing(path)
+    if framing.error:
+        raise RecordingError(f"{path}: {framing.error}")
+    if not framing.ended:
+        raise RecordingError(f"{path}: truncated: no end-of-stream marker (killed while writing?)")
     try:
-        stream = reader.store().stream() if footer else reader.stream()
+        reader = RrdReader(path)
+    except Exception as exc:
+        raise RecordingError(f"{path}: {' '.join(str(exc).split())}") from None
+    return reader
+
+
+def _chunks(reader: RrdReader, content=None) -> list:
+    try:
+        stream = reader.store().stream()           # the footer's manifest: checked to be there
         if content is not None:
             stream = stream.filter(content=content)
         return stream.to_chunks()
@@ -401,16 +471,17 @@ def _chunks(reader: RrdReader, footer: bool, content=None) -> list:
 def read_entities(path: Path) -> set[str]:
     """Entity paths (without the leading ``/``) of the first recording in ``path``.
 
-    Raises :class:`RecordingError` when the file is missing or unreadable.
+    Raises :class:`RecordingError` when the file is missing, not a rerun
+    recording, truncated (no end-of-stream marker, a message or the footer cut
+    off) or unreadable, whatever the installed rerun reader would accept.
     """
-    reader, footer = _reader(path)
-    return {c.entity_path.lstrip("/") for c in _chunks(reader, footer)
+    return {c.entity_path.lstrip("/") for c in _chunks(_reader(path))
             if not c.entity_path.lstrip("/").startswith("__")}
 
 
-def _texts(reader: RrdReader, footer: bool, entity: str) -> list[str]:
+def _texts(reader: RrdReader, entity: str) -> list[str]:
     texts = []
-    for chunk in _chunks(reader, footer, content=f"/{entity.lstrip('/')}"):
+    for chunk in _chunks(reader, content=f"/{entity.lstrip('/')}"):
         batch = chunk.to_record_batch()
         for name in batch.schema.names:
             if name.endswith(":text"):
@@ -421,24 +492,35 @@ def _texts(reader: RrdReader, footer: bool, entity: str) -> list[str]:
 def read_text(path: Path, entity: str) -> list[str]:
     """All texts logged at ``entity`` (TextDocument or TextLog), in file order.
 
-    Raises :class:`RecordingError` when the file is missing or unreadable.
+    Raises :class:`RecordingError` as :func:`read_entities` does.
     """
-    return _texts(*_reader(path), entity)
+    return _texts(_reader(path), entity)
 
 
 def recording_status(path: Path) -> str:
     """``complete``, ``partial: <error>``, ``unfinished`` (no end mark: killed or
-    never closed), ``missing`` or ``unreadable: <reason>``. Never raises."""
-    if not Path(path).is_file():
+    never closed), ``missing`` or ``unreadable: <reason>``. Never raises.
+
+    Ours to decide, whatever the reader accepts: a file whose framing is broken
+    (cut inside a message or its footer, not a recording) is ``unreadable``; one
+    cut at a message boundary (no end-of-stream marker) is ``unfinished``; else
+    the last ``meta/complete`` mark says it, and without one it is ``unfinished``.
+    """
+    path = Path(path)
+    if not path.is_file():
         return MISSING
     try:
-        reader, footer = _reader(path)
-        marks = _texts(reader, footer, COMPLETE_ENTITY) if footer else []
-    except RecordingError as exc:
+        framing = _check_framing(path)
+        if framing.error:
+            return f"{UNREADABLE}: {framing.error}"
+        if not framing.ended:
+            return UNFINISHED
+        marks = _texts(_reader(path, framing), COMPLETE_ENTITY)
+    except (RecordingError, OSError) as exc:
         return f"{UNREADABLE}: {str(exc).split(': ', 1)[-1]}"
     return marks[-1] if marks else UNFINISHED
 
 
 def is_complete(path: Path) -> bool:
-    """True when ``path`` is a readable, properly closed recording of a run that ended without error."""
+    """True when ``path`` is a whole, properly closed recording of a run that ended without error."""
     return recording_status(path) == COMPLETE

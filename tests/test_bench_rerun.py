@@ -127,6 +127,31 @@ def test_truncated_and_missing_files_not_complete(tmp_path):
         read_entities(tmp_path / f"cut{len(data) // 2}.rrd")
 
 
+def test_completeness_is_ours_whatever_the_reader_accepts(tmp_path):
+    """Cut anywhere (inside a message, at a message boundary, in the footer),
+    a recording is never complete and never read: decided by the file's framing,
+    not by the installed rerun reader (0.46 reads a cut file up to its last
+    whole message, with a log line only)."""
+    path = _run(tmp_path / "run.rrd")
+    data = path.read_bytes()
+    cuts = sorted(set(range(1, len(data), max(1, len(data) // 40))) | set(range(len(data) - 40, len(data))))
+    bad = tmp_path / "cut.rrd"
+    for cut in cuts:
+        bad.write_bytes(data[:cut])
+        status = recording_status(bad)
+        assert status.startswith(("unreadable", "unfinished")), (cut, status)
+        with pytest.raises(RecordingError):
+            read_entities(bad)
+        with pytest.raises(RecordingError):
+            read_text(bad, "meta/complete")
+    bad.write_bytes(data + b"trailing garbage after the footer")
+    assert recording_status(bad).startswith("unreadable") and not is_complete(bad)
+    bad.write_bytes(b"not an rrd file at all, but long enough")
+    assert recording_status(bad) == "unreadable: not a rerun recording (no RRF2 stream header)"
+    bad.write_bytes(data)                      # the whole file, byte for byte, is complete again
+    assert is_complete(bad)
+
+
 def test_unclosed_recording_is_unfinished(tmp_path):
     path = tmp_path / "run.rrd"
     obs = RerunObserver(path)
