@@ -33,8 +33,10 @@ Each job (:func:`job`) writes ``config.yaml``, ``steps.parquet``, ``run.rrd``
 and last, atomically, ``result.json`` (see :mod:`bench.records`), then rebuilds
 the sweep's ``summary.parquet``/``summary.csv`` from the job folders. A job that
 raises writes a ``failed`` record and the sweep goes on. A job whose folder holds
-a complete record for the same ``run_id`` is skipped (resume) unless
-``redo=true``; ``retry_failed=true`` runs failed ones again.
+a complete record for the same ``run_id`` and made by the same hoverform source
+(``code_hash``) is skipped (resume) unless ``redo=true``; a record from other
+code runs again unless ``reuse=stale``; ``retry_failed=true`` runs failed ones
+again.
 
 Exit codes: 0 when the sweep ran (failed jobs included: their records say so),
 2 for a bad config (or a launcher that cannot start) before any run, 1 when the
@@ -68,8 +70,10 @@ CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 CONFIG_NAME = "config"
 
 #: top-level keys that bench keeps for itself (never passed to hoverform)
-BENCH_KEYS = ("task", "viewer", "redo", "retry_failed", "log_rerun", "seed", "study", "experiment")
+BENCH_KEYS = ("task", "viewer", "redo", "retry_failed", "reuse", "log_rerun", "seed", "study", "experiment")
 TASKS = ("run", "size")
+#: reuse=current: resume keeps only records of this hoverform source; stale: of any
+REUSE = ("current", "stale")
 #: top-level keys of hoverform.RunConfig
 RUN_KEYS = tuple(f.name for f in RunConfig.__dataclass_fields__.values())
 
@@ -100,7 +104,7 @@ def check_bench(bench: dict) -> dict:
     """Validate (and default) the bench-only keys; ConfigError names the field."""
     out = dict(bench)
     defaults = {"task": "run", "viewer": False, "redo": False, "retry_failed": False,
-                "log_rerun": True, "seed": 0}
+                "reuse": "current", "log_rerun": True, "seed": 0}
     for k, v in defaults.items():
         if out.get(k) is None and k != "seed":
             out[k] = v
@@ -109,6 +113,8 @@ def check_bench(bench: dict) -> dict:
     for k in ("viewer", "redo", "retry_failed", "log_rerun"):
         if not isinstance(out[k], bool):
             raise ConfigError(k, out[k], "must be true or false")
+    if out["reuse"] not in REUSE:
+        raise ConfigError("reuse", out["reuse"], f"must be one of {', '.join(REUSE)}")
     seed = out.get("seed")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ConfigError("seed", seed, "must be a non-negative integer or null")
@@ -361,6 +367,11 @@ def _status(summary: dict) -> tuple[str, str | None]:
     return "failed", f"run ended with status {status!r}" + (f": {error}" if error else "")
 
 
+def _code_to_match(bench: dict) -> str | None:
+    """The code hash a record must have to be reused: this source's, or None (any) with reuse=stale."""
+    return None if bench.get("reuse") == "stale" else records.code_hash()
+
+
 def job(cfg: DictConfig) -> dict:
     """One Hydra job: run (or size) one config, write its folder. Never raises for
     a failing run: the record says ``failed`` and why."""
@@ -387,17 +398,27 @@ def job(cfg: DictConfig) -> dict:
         rid, bad = run_id(run_cfg, bench), None
     except Exception as exc:  # noqa: BLE001 - validated before launch; recorded if it happens anyway
         run_cfg, bad = RunConfig(), exc
-        bench = {"task": "run", "viewer": False, "redo": True, "retry_failed": False, "log_rerun": False,
-                 "seed": None, "study": container.get("study"), "experiment": None}
+        bench = {"task": "run", "viewer": False, "redo": True, "retry_failed": False, "reuse": "current",
+                 "log_rerun": False, "seed": None, "study": container.get("study"), "experiment": None}
         rid = records.config_hash(container)
     name = job_dir.name if sweep else str(job_dir)
 
-    if not bench["redo"] and records.is_complete(job_dir, rid, accept_failed=not bench["retry_failed"]):
-        out.write(f"{prefix}  complete ({rid}), skipped\n")
+    code = records.code_hash()
+    state = "missing" if bench["redo"] else records.resume_state(
+        job_dir, rid, accept_failed=not bench["retry_failed"], code=_code_to_match(bench))
+    if state == "complete":
+        kept = records.read_result(job_dir).get("code_hash")
+        out.write(f"{prefix}  complete ({rid}), skipped"
+                  + (f" (reuse=stale: its code {kept or 'unknown'}, now {code})" if kept != code else "") + "\n")
         out.flush()
         if sweep_dir is not None:
             records.write_summary(sweep_dir)
         return {"status": "skipped", "run_id": rid, "job_dir": name}
+    if state == "stale":
+        kept = records.read_result(job_dir).get("code_hash")
+        out.write(f"{prefix}  record from other hoverform code ({kept or 'no code_hash'}, now {code}): "
+                  f"run again (reuse=stale keeps it)\n")
+        out.flush()
 
     job_dir.mkdir(parents=True, exist_ok=True)
     for stale in (records.RESULT_FILE, records.STEPS_FILE, records.RRD_FILE, records.TRACEBACK_FILE):
@@ -454,6 +475,7 @@ def job(cfg: DictConfig) -> dict:
         if fan is None:
             progress.message(f"failed: {record['error']}")
     record.update(records.provenance())
+    record["code_hash"] = code
     record["wall_time_s"] = time.perf_counter() - t0
     record = _conform(record)
     try:
@@ -597,12 +619,18 @@ def _sweep(hydra, args, config_name: str) -> int:
     master, jobs, launch, ids, sweep_dir = sw.master, sw.jobs, sw.launch, sw.run_ids, sw.sweep_dir
 
     n = len(jobs)
-    done = sum(records.is_complete(sweep_dir / j.name, rid) for j, rid in zip(jobs, ids))
+    reuse = master.get("reuse") or "current"
+    code = records.code_hash() if reuse != "stale" else None
+    states = [records.resume_state(sweep_dir / j.name, rid, code=code) for j, rid in zip(jobs, ids)]
+    done, stale = states.count("complete"), states.count("stale")
     redo = bool(master.get("redo"))
     exp = master.get("experiment")
     what = f"experiment {exp.name}" if exp is not None and exp.get("studies") else "sweep"
+    notes = ([f"{done} already complete{', redone' if redo else ''}"] if done else []) + (
+        [f"{stale} from other hoverform code ({records.code_hash()}), {'redone' if redo else 'run again'}"]
+        if stale else [])
     print(f"bench: {what}: {n} job{'s' * (n != 1)} -> {sweep_dir}"
-          + (f" ({done} already complete{', redone' if redo else ''})" if done else ""), flush=True)
+          + (f" ({'; '.join(notes)})" if notes else ""), flush=True)
 
     callbacks = Callbacks(master)
     try:

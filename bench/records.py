@@ -21,6 +21,13 @@ record may carry more keys than listed. A record is *complete* when it parses,
 has this module's :data:`SCHEMA_VERSION` and every required key with a valid
 type; anything else (truncated, foreign, older schema) is skipped with a warning.
 
+``code_hash`` (:data:`OPTIONAL_KEYS`, :func:`code_hash`) says which hoverform
+source made a record. Resume (:func:`resume_state`) reruns a job whose record
+has the same ``run_id`` but other code (or none: a record from before code
+hashes), unless told to reuse stale records (``reuse=stale``); the summary's
+``code_stale`` column marks the records whose code differs from the rest
+(:func:`code_stale`).
+
 No pickle anywhere: JSON, YAML, Parquet and CSV only.
 """
 
@@ -121,6 +128,11 @@ REQUIRED_KEYS: dict[str, tuple] = {
     "memory_gb": _F + _N,
 }
 
+#: keys a record may lack (older records); when present, of these types
+OPTIONAL_KEYS: dict[str, tuple] = {
+    "code_hash": _S,            # sha256 of the hoverform source that made it (code_hash())
+}
+
 #: figures that are null in a record that has no closed-loop result
 FIGURE_KEYS = tuple(k for k in REQUIRED_KEYS
                     if k.startswith(("solve_time_", "pos_err_", "formation_err_", "nlp_"))
@@ -186,6 +198,9 @@ def check_record(record: dict) -> str | None:
             return f"key {key!r} is a bool, expected {'/'.join(t.__name__ for t in types)}"
         if not isinstance(v, types):
             return f"key {key!r} has type {type(v).__name__}, expected {'/'.join(t.__name__ for t in types)}"
+    for key, types in OPTIONAL_KEYS.items():
+        if key in record and (isinstance(record[key], bool) or not isinstance(record[key], types)):
+            return f"key {key!r} has type {type(record[key]).__name__}, expected {'/'.join(t.__name__ for t in types)}"
     if record["status"] not in STATUSES:
         return f"status {record['status']!r} is not one of {', '.join(STATUSES)}"
     if record["status"] == "failed" and not record.get("error"):
@@ -304,29 +319,67 @@ def read_result(path) -> dict | None:
     return record
 
 
-def is_complete(job_dir, run_id: str | None = None, *, accept_failed: bool = True) -> bool:
-    """True when ``job_dir`` holds a valid result.json (for ``run_id``, if given).
+#: what :func:`resume_state` finds in a job folder
+RESUME_STATES = ("complete", "missing", "invalid", "changed", "stale", "failed")
 
-    ``accept_failed=False`` treats failed records as not complete (to retry them).
-    """
+
+def resume_state(job_dir, run_id: str | None = None, *, accept_failed: bool = True,
+                 code: str | None = None) -> str:
+    """What resume makes of ``job_dir``: ``complete`` (keep its record), else why
+    the job runs again: ``missing`` (no result.json), ``invalid`` (truncated,
+    foreign, older schema), ``changed`` (another ``run_id``), ``stale`` (``code``
+    given, and the record was made by other hoverform code or says none),
+    ``failed`` (a failed record and ``accept_failed=False``)."""
     path = Path(job_dir) / RESULT_FILE
     if not path.is_file():
-        return False
+        return "missing"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         record = read_result(path)
     if record is None:
-        return False
+        return "invalid"
     if run_id is not None and record["run_id"] != run_id:
-        return False
-    return accept_failed or record["status"] in FINISHED
+        return "changed"
+    if code is not None and record.get("code_hash") != code:
+        return "stale"
+    return "complete" if accept_failed or record["status"] in FINISHED else "failed"
+
+
+def is_complete(job_dir, run_id: str | None = None, *, accept_failed: bool = True,
+                code: str | None = None) -> bool:
+    """True when ``job_dir`` holds a valid result.json (for ``run_id``, if given;
+    made by the hoverform source of hash ``code``, if given).
+
+    ``accept_failed=False`` treats failed records as not complete (to retry them).
+    """
+    return resume_state(job_dir, run_id, accept_failed=accept_failed, code=code) == "complete"
+
+
+def code_stale(df: pd.DataFrame) -> pd.Series:
+    """Per record: True when its ``code_hash`` differs from the rest's (the most
+    common one; a tie goes to the newest record's) or is missing (a record from
+    before code hashes, of unknown code)."""
+    if "code_hash" not in df.columns or not len(df):
+        return pd.Series(True, index=df.index, dtype=bool)
+    codes = df["code_hash"].where(df["code_hash"].map(lambda v: isinstance(v, str)))
+    counts = codes.value_counts()
+    if counts.empty:
+        return pd.Series(True, index=df.index, dtype=bool)
+    top = counts[counts == counts.max()].index
+    if len(top) > 1 and "started_at" in df.columns:
+        newest = df[codes.isin(top)].sort_values("started_at", kind="stable")
+        reference = codes[newest.index[-1]]
+    else:
+        reference = top[0]
+    return (codes != reference).astype(bool)
 
 
 def collect(sweep_dir) -> pd.DataFrame:
     """One row per valid ``<sweep_dir>/*/result.json``, sorted by job folder.
 
     Invalid, truncated or foreign files are skipped with a warning. An empty
-    sweep gives an empty frame with the required columns.
+    sweep gives an empty frame with the required columns. Column ``code_stale``:
+    see :func:`code_stale`.
     """
     rows = []
     for path in sorted(Path(sweep_dir).glob(f"*/{RESULT_FILE}")):
@@ -336,6 +389,7 @@ def collect(sweep_dir) -> pd.DataFrame:
     if not rows:
         return pd.DataFrame(columns=list(REQUIRED_KEYS))
     df = pd.DataFrame(rows)
+    df["code_stale"] = code_stale(df)
     first = [k for k in REQUIRED_KEYS if k in df.columns]
     return df[first + sorted(c for c in df.columns if c not in REQUIRED_KEYS)].sort_values(
         "job_dir", kind="stable").reset_index(drop=True)
@@ -398,6 +452,23 @@ def _git(*args: str) -> str | None:
     except (OSError, subprocess.SubprocessError):
         return None
     return out.stdout.strip() if out.returncode == 0 else None
+
+
+@lru_cache(maxsize=1)
+def code_hash() -> str:
+    """Hash of the source of the imported ``hoverform`` package: sha256 over its
+    ``*.py`` files (sorted by path relative to the package; each path, its size
+    and its bytes), first 16 hex digits. Same source, same hash, wherever it is
+    installed; computed once per process (the code that process runs)."""
+    import hoverform
+
+    root = Path(hoverform.__file__).resolve().parent
+    h = hashlib.sha256()
+    for rel in sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")):
+        data = (root / rel).read_bytes()
+        h.update(f"{rel}\0{len(data)}\0".encode())
+        h.update(data)
+    return h.hexdigest()[:16]
 
 
 @lru_cache(maxsize=1)

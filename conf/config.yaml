@@ -22,6 +22,7 @@ task: run           # run: the closed loop; size: only build the NLP and count i
 viewer: false       # spawn a rerun viewer for each run
 redo: false         # ignore existing complete results (resume is the default)
 retry_failed: false # on resume, run again the jobs whose record says failed
+reuse: current      # on resume, keep records of this hoverform source only (code_hash); stale: of any code
 log_rerun: true     # write run.rrd in each job folder
 seed: 0             # seeds Python's and NumPy's global generators before each job
 study: null         # set by bench for the jobs of an experiment (+experiment=NAME)

@@ -39,8 +39,8 @@ def test_default_config_is_hoverforms_defaults():
     assert (s.name, s.max_iter, s.tol, s.max_failures) == (r.name, r.max_iter, r.tol, r.max_failures)
     # conf spells out the (empty) raw IPOPT options; the plug-in sees the same thing
     assert Ipopt(s).options() == Ipopt(r).options()
-    assert bench == {"task": "run", "viewer": False, "redo": False, "retry_failed": False, "log_rerun": True,
-                     "seed": 0, "study": None, "experiment": None}
+    assert bench == {"task": "run", "viewer": False, "redo": False, "retry_failed": False, "reuse": "current",
+                     "log_rerun": True, "seed": 0, "study": None, "experiment": None}
 
 
 def test_mpc_thesis_is_table_4_2():
@@ -89,6 +89,7 @@ def test_solver_group_and_field_overrides():
     ("+mpc.bogus=1", "mpc.bogus"),
     ("task=train", "task"),
     ("redo=maybe", "redo"),
+    ("reuse=always", "reuse"),
     ("solver.name=nope", "solver.name"),
     ("+foo=1", "foo"),
 ])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import warnings
 from pathlib import Path
 
@@ -175,3 +176,83 @@ def test_provenance_has_the_machine_and_versions():
     assert p["memory_gb"] is None or (isinstance(p["memory_gb"], float) and p["memory_gb"] > 0)
     assert p["git_sha"] is None or len(p["git_sha"]) == 40
     assert not any(isinstance(v, float) and math.isnan(v) for v in p.values())
+
+
+# --------------------------------------------------------------------------- code hash
+
+
+def _hash_of_copy(monkeypatch, pkg: Path) -> str:
+    """records.code_hash() as computed for a hoverform package whose files are in ``pkg``."""
+    import types
+
+    fake = types.ModuleType("hoverform")
+    fake.__file__ = str(pkg / "__init__.py")
+    monkeypatch.setitem(sys.modules, "hoverform", fake)
+    try:
+        return records.code_hash.__wrapped__()      # uncached: the source as it is now
+    finally:
+        monkeypatch.undo()
+
+
+def test_code_hash_follows_the_source_not_its_location(tmp_path, monkeypatch):
+    import shutil
+
+    import hoverform
+
+    src = Path(hoverform.__file__).resolve().parent
+    here = records.code_hash()
+    assert len(here) == 16 and int(here, 16) >= 0 and records.code_hash() == here
+    a = tmp_path / "a" / "hoverform"
+    shutil.copytree(src, a, ignore=shutil.ignore_patterns("__pycache__"))
+    assert _hash_of_copy(monkeypatch, a) == here                 # same files, another place
+    (a / "__pycache__").mkdir(exist_ok=True)
+    (a / "__pycache__" / "junk.cpython-311.pyc").write_bytes(b"\0compiled")
+    (a / "notes.txt").write_text("not source")
+    assert _hash_of_copy(monkeypatch, a) == here                 # only *.py counts
+    with (a / "metrics.py").open("a") as f:
+        f.write("# a comment: still another source\n")
+    edited = _hash_of_copy(monkeypatch, a)
+    assert edited != here
+    (a / "solvers" / "ipopt.py").rename(a / "solvers" / "ipopt2.py")
+    assert _hash_of_copy(monkeypatch, a) not in (here, edited)   # a renamed file counts too
+
+
+def test_resume_state_reruns_records_of_other_code(tmp_path):
+    now = "aaaaaaaaaaaaaaaa"
+    cases = {"same": make_record(code_hash=now), "other": make_record(code_hash="bbbbbbbbbbbbbbbb"),
+             "older_schema": make_record()}                          # from before code hashes
+    for name, record in cases.items():
+        records.write_result(tmp_path / name, record)
+    rid = "0123456789abcdef"
+    assert records.resume_state(tmp_path / "same", rid, code=now) == "complete"
+    assert records.resume_state(tmp_path / "other", rid, code=now) == "stale"
+    assert records.resume_state(tmp_path / "older_schema", rid, code=now) == "stale"
+    assert records.resume_state(tmp_path / "other", "another-run-id", code=now) == "changed"
+    assert records.resume_state(tmp_path / "nothing", rid, code=now) == "missing"
+    for name in cases:                                              # code=None: reuse=stale keeps them
+        assert records.is_complete(tmp_path / name, rid) and records.resume_state(tmp_path / name, rid) == "complete"
+    assert not records.is_complete(tmp_path / "other", rid, code=now)
+    with pytest.raises(ValueError, match="code_hash"):
+        records.write_result(tmp_path / "bad", make_record(code_hash=7))
+
+
+def test_summary_marks_records_of_other_code(tmp_path):
+    stamps = iter(f"2026-01-01T00:00:0{i}+00:00" for i in range(9))
+    for name, code in (("a", "c1"), ("b", "c1"), ("c", "c2"), ("d", None)):
+        rec = make_record(name, started_at=next(stamps))
+        if code:
+            rec["code_hash"] = code
+        records.write_result(tmp_path / name, rec)
+    df = records.write_summary(tmp_path)
+    assert dict(zip(df.job_dir, df.code_stale)) == {"a": False, "b": False, "c": True, "d": True}
+    csv = pd.read_csv(tmp_path / records.SUMMARY_CSV)
+    pq = pd.read_parquet(tmp_path / records.SUMMARY_PARQUET)
+    assert list(csv.code_stale) == list(pq.code_stale) == [False, False, True, True]
+    # a tie: the newest record's code is the reference
+    records.write_result(tmp_path / "e", make_record("e", code_hash="c2", started_at=next(stamps)))
+    df = records.write_summary(tmp_path)
+    assert dict(zip(df.job_dir, df.code_stale)) == {"a": True, "b": True, "c": False, "d": True, "e": False}
+    (tmp_path / "c" / records.RESULT_FILE).unlink()
+    (tmp_path / "e" / records.RESULT_FILE).unlink()
+    (tmp_path / "d" / records.RESULT_FILE).unlink()
+    assert not records.write_summary(tmp_path).code_stale.any()       # one code: nothing marked

@@ -206,6 +206,21 @@ def test_missing_studies_are_skipped(tmp_path):
     assert "*Skipped: no closed-loop runs of the scaling scenario.*" in md
 
 
+def test_records_of_other_code_are_marked_stale(tmp_path):
+    d = tmp_path / "mixed"
+    for m, code in ((2, "c0de0000c0de0000"), (3, "c0de0000c0de0000"), (4, "c0de1111c0de1111")):
+        _size(d, "spatial", m)
+        job = d / f"size_spatial_{m}"
+        rec.write_result(job, {**rec.read_result(job), "code_hash": code})
+    _size(d, "time", 2)                                            # a record from before code hashes
+    md = build([d]).read_text()
+    assert ("- **code: 2 of 4 records are stale**: 1 from other hoverform code than the rest (`code_hash`); "
+            "1 of unknown code (no `code_hash`: recorded before code hashes)") in md
+    runs = md.split("## Every run")[1]
+    stale = [line for line in runs.splitlines() if re.search(r"\| stale\s*\|", line)]
+    assert sorted(re.search(r"size_\w+_\d+", line).group(0) for line in stale) == ["size_spatial_4", "size_time_2"]
+
+
 def test_cli(sweep, tmp_path, capsys):
     assert main([str(sweep), "--out", str(tmp_path / "cli")]) == 0
     assert (tmp_path / "cli" / "REPORT.md").is_file()

@@ -154,6 +154,51 @@ def test_resume_skips_complete_jobs_reruns_changed_ones_and_redo(tmp_path, capsy
     assert changed["run_id"] != first["run_id"] and changed["max_steps"] == 1 and changed["n_steps"] == 1
 
 
+def test_a_sweep_rerun_after_a_library_change_reruns_its_jobs_unless_reuse_stale(tmp_path, capsys, monkeypatch):
+    """A library change, as resume sees it: the installed hoverform source hashes
+    to another code_hash (records.code_hash is what resume compares; the test
+    records.test_code_hash_follows_the_source_not_its_location shows a real edit
+    changes it)."""
+    sweep = tmp_path / "s"
+    base = ["solver=ipopt", "mpc.n_points=3,4", "max_steps=2", "log_rerun=false", f"hydra.sweep.dir={sweep}"]
+    assert run_main(base) == 0
+    jobs = [sweep / "mpc.n_points-3", sweep / "mpc.n_points-4"]
+    first = [read(j) for j in jobs]
+    assert {r["code_hash"] for r in first} == {records.code_hash()}
+    mtimes = [(j / records.RESULT_FILE).stat().st_mtime_ns for j in jobs]
+    capsys.readouterr()
+
+    monkeypatch.setattr(records, "code_hash", lambda: "c0de0000c0de0000")      # the library changed
+    assert run_main(base) == 0
+    out = capsys.readouterr().out
+    assert "(2 from other hoverform code (c0de0000c0de0000), run again)" in out
+    assert out.count(f"record from other hoverform code ({first[0]['code_hash']}, now c0de0000c0de0000)") == 2
+    for j, old, mtime in zip(jobs, first, mtimes):
+        rerun = read(j)
+        assert rerun["code_hash"] == "c0de0000c0de0000" and rerun["run_id"] == old["run_id"]
+        assert (j / records.RESULT_FILE).stat().st_mtime_ns != mtime
+    assert not pd.read_csv(sweep / records.SUMMARY_CSV).code_stale.any()
+
+    monkeypatch.setattr(records, "code_hash", lambda: "c0de1111c0de1111")      # changed again
+    mtimes = [(j / records.RESULT_FILE).stat().st_mtime_ns for j in jobs]
+    assert run_main(base + ["reuse=stale"]) == 0
+    out = capsys.readouterr().out
+    assert "(2 already complete)" in out and out.count("skipped (reuse=stale: its code c0de0000c0de0000") == 2
+    assert [(j / records.RESULT_FILE).stat().st_mtime_ns for j in jobs] == mtimes
+    assert {read(j)["code_hash"] for j in jobs} == {"c0de0000c0de0000"}       # kept as they were
+
+    # one job lost its record: it runs with the code of now, the other is kept and marked
+    (jobs[1] / records.RESULT_FILE).unlink()
+    assert run_main(base + ["reuse=stale"]) == 0
+    assert read(jobs[1])["code_hash"] == "c0de1111c0de1111"
+    summary = pd.read_csv(sweep / records.SUMMARY_CSV).set_index("job_dir")
+    assert summary.code_stale.to_dict() == {"mpc.n_points-3": True, "mpc.n_points-4": False}
+    capsys.readouterr()
+
+    assert run_main(base + ["reuse=never"]) == 2
+    assert "reuse" in capsys.readouterr().err
+
+
 def test_a_killed_sweep_resumes_without_losing_or_redoing_finished_jobs(tmp_path):
     sweep = tmp_path / "killed"
     cmd = [sys.executable, "-m", "bench", "solver=ipopt", "mpc.n_points=3,4,5", "max_steps=25",

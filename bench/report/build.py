@@ -73,6 +73,17 @@ def header(ctx: Ctx) -> str:
              f"- machines: {'; '.join(tables.machines(df)) or fmt.DASH}",
              f"- thesis machine: {thesis.MACHINE}",
              f"- git: {', '.join(shas) or fmt.DASH}"]
+    stale = df[df["code_stale"]] if "code_stale" in df.columns else df.iloc[:0]
+    if len(stale):
+        unknown = (stale["code_hash"].map(lambda v: not isinstance(v, str)) if "code_hash" in stale.columns
+                   else pd.Series(True, index=stale.index))
+        lines.append(f"- **code: {len(stale)} of {len(df)} records are stale**: "
+                     + "; ".join(part for part in (
+                         f"{(~unknown).sum()} from other hoverform code than the rest (`code_hash`)" if (~unknown).any() else "",
+                         f"{unknown.sum()} of unknown code (no `code_hash`: recorded before code hashes)" if unknown.any() else "")
+                         if part)
+                     + f" ({', '.join(f'`{j}`' for j in stale['job_dir'][:20])}{', ...' if len(stale) > 20 else ''}); "
+                     "marked `stale` in Every run")
     return "\n".join(lines)
 
 
@@ -459,7 +470,8 @@ def section_runs(ctx: Ctx) -> str:
         recordings[job] = fmt.DASH if status == rerun_log.MISSING else fmt.text(status, 40)
     return "\n".join(["## Every run", "",
                       "One row per record; `recording`: the state of its `run.rrd` "
-                      "(`unfinished`: the run was cut off before it ended).", "",
+                      "(`unfinished`: the run was cut off before it ended); `code`: `stale` when "
+                      "the record comes from other hoverform code than the rest.", "",
                       fmt.table(tables.run_rows(ctx.df, recordings))])
 
 
@@ -481,6 +493,7 @@ def build(dirs, out: Path | None = None) -> Path:
     sweep = load.load(dirs)
     if sweep.records.empty:
         raise load.NoRecords(f"no valid {rec.RESULT_FILE} records under {', '.join(map(str, dirs))}")
+    sweep.records["code_stale"] = rec.code_stale(sweep.records)     # over every sweep of the report
     ctx = Ctx(sweep, Path(out) if out is not None else dirs[0])
     ctx.out.mkdir(parents=True, exist_ok=True)
     body = [section(ctx) for section in BODY]

@@ -195,6 +195,7 @@ def run_rows(df: pd.DataFrame, recordings: dict) -> list[dict]:
         row = {"run_id": fmt.text(r.get("run_id"))[:10]}
         row.update({label: f(r.get(key)) for label, key, f in RUN_COLUMNS})
         row["recording"] = recordings.get(r["_job"], fmt.DASH)
+        row["code"] = "stale" if bool(r.get("code_stale", False)) else ""
         row["error"] = fmt.text(r.get("error"), 60)
         row["job"] = fmt.text(r.get("job_dir"))
         rows.append(row)
