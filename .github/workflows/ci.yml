@@ -1,5 +1,7 @@
-# Pushes and pull requests: the README's test command, then the perf smoke of
-# .ci/run (a tiny sweep tracked against the committed results/perf/baseline_ci.json:
+# Pushes and pull requests: the README's test command on the newest and on the
+# lowest dependency versions we claim (constraints/lowest.txt pins every lower
+# bound of pyproject.toml), then, on the newest, the perf smoke of .ci/run (a tiny
+# sweep tracked against the committed results/perf/baseline_ci.json:
 # deterministic, accuracy and iteration figures; no timing thresholds).
 name: ci
 
@@ -9,8 +11,13 @@ on:
 
 jobs:
   test:
+    name: test (${{ matrix.deps }})
     runs-on: ubuntu-latest
     timeout-minutes: 30
+    strategy:
+      fail-fast: false
+      matrix:
+        deps: [newest, lowest]
     steps:
       - uses: actions/checkout@v4
 
@@ -18,10 +25,22 @@ jobs:
         with:
           python-version: "3.11"
 
+      - name: Install (newest)
+        if: matrix.deps == 'newest'
+        run: pip install --upgrade --upgrade-strategy eager -e ".[test]"
+
+      - name: Install (lowest, constraints/lowest.txt)
+        if: matrix.deps == 'lowest'
+        run: pip install -c constraints/lowest.txt -e ".[test]"
+
+      - name: Versions
+        run: pip list
+
       - name: Test (README)
-        run: pip install -e ".[test]" && python -m pytest
+        run: python -m pytest
 
       - name: Perf smoke (bench.track, as in .ci/run)
+        if: matrix.deps == 'newest'
         run: |
           smoke="$(mktemp -d)"
           python -m bench +experiment=ci_smoke hydra.sweep.dir="$smoke/sweep"

@@ -1,7 +1,8 @@
-# Nightly performance tracking (README, "Performance tracking"): the nightly
-# study, bench.track against the committed results/perf/baseline.json (the job
-# fails on a regression), artifacts, and a github-action-benchmark chart of
-# results/perf/latest.json on the gh-pages branch (create that branch once).
+# Nightly performance tracking (README, "Performance tracking"), on the newest
+# dependency versions: the nightly study, bench.track against the committed
+# results/perf/baseline.json (the job fails on a regression), artifacts, and a
+# github-action-benchmark chart of results/perf/latest.json on the gh-pages
+# branch (create that branch once).
 name: nightly
 
 on:
@@ -27,8 +28,8 @@ jobs:
         with:
           python-version: "3.11"
 
-      - name: Install (README)
-        run: pip install -e .
+      - name: Install (README, the newest versions)
+        run: pip install --upgrade --upgrade-strategy eager -e . && pip list
 
       - name: Restore the tracking history
         uses: actions/cache/restore@v4
