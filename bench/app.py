@@ -627,7 +627,7 @@ def _sweep(hydra, args, config_name: str) -> int:
     exp = master.get("experiment")
     what = f"experiment {exp.name}" if exp is not None and exp.get("studies") else "sweep"
     notes = ([f"{done} already complete{', redone' if redo else ''}"] if done else []) + (
-        [f"{stale} from other hoverform code ({records.code_hash()}), {'redone' if redo else 'run again'}"]
+        [f"{stale} from other hoverform code (now {records.code_hash()}), {'redone' if redo else 'run again'}"]
         if stale else [])
     print(f"bench: {what}: {n} job{'s' * (n != 1)} -> {sweep_dir}"
           + (f" ({'; '.join(notes)})" if notes else ""), flush=True)

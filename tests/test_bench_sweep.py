@@ -171,7 +171,7 @@ def test_a_sweep_rerun_after_a_library_change_reruns_its_jobs_unless_reuse_stale
     monkeypatch.setattr(records, "code_hash", lambda: "c0de0000c0de0000")      # the library changed
     assert run_main(base) == 0
     out = capsys.readouterr().out
-    assert "(2 from other hoverform code (c0de0000c0de0000), run again)" in out
+    assert "(2 from other hoverform code (now c0de0000c0de0000), run again)" in out
     assert out.count(f"record from other hoverform code ({first[0]['code_hash']}, now c0de0000c0de0000)") == 2
     for j, old, mtime in zip(jobs, first, mtimes):
         rerun = read(j)

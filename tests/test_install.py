@@ -32,3 +32,16 @@ def test_constraints_pin_every_lower_bound_of_pyproject():
     for name, bound in claimed.items():
         # a bound 1.2 is pinned as 1.2 or 1.2.0: the same release
         assert re.sub(r"(\.0)+$", "", pins[name]) == re.sub(r"(\.0)+$", "", bound), (name, pins[name], bound)
+
+
+def test_ci_runs_the_readme_tests_on_the_newest_and_the_lowest_versions():
+    import yaml
+
+    ci = yaml.safe_load((ROOT / ".github" / "workflows" / "ci.yml").read_text())
+    (job,) = ci["jobs"].values()
+    assert set(job["strategy"]["matrix"]["deps"]) == {"newest", "lowest"}
+    tests = {s["if"]: s["run"] for s in job["steps"] if "python -m pytest" in s.get("run", "")}
+    assert tests == {"matrix.deps == 'newest'": 'pip install -e ".[test]" && python -m pytest',
+                     "matrix.deps == 'lowest'": 'pip install -c constraints/lowest.txt -e ".[test]" && python -m pytest'}
+    ci_run = (ROOT / ".ci" / "run").read_text()
+    assert 'python -m pip install -q -e ".[test]" && python -m pytest' in ci_run and "constraints" not in ci_run

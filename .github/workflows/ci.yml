@@ -25,19 +25,17 @@ jobs:
         with:
           python-version: "3.11"
 
-      - name: Install (newest)
+      - name: Test (README, newest versions)
         if: matrix.deps == 'newest'
-        run: pip install --upgrade --upgrade-strategy eager -e ".[test]"
+        run: pip install -e ".[test]" && python -m pytest
 
-      - name: Install (lowest, constraints/lowest.txt)
+      - name: Test (README, lowest versions, constraints/lowest.txt)
         if: matrix.deps == 'lowest'
-        run: pip install -c constraints/lowest.txt -e ".[test]"
+        run: pip install -c constraints/lowest.txt -e ".[test]" && python -m pytest
 
-      - name: Versions
+      - name: Versions tested
+        if: ${{ !cancelled() }}
         run: pip list
-
-      - name: Test (README)
-        run: python -m pytest
 
       - name: Perf smoke (bench.track, as in .ci/run)
         if: matrix.deps == 'newest'

@@ -28,8 +28,11 @@ jobs:
         with:
           python-version: "3.11"
 
-      - name: Install (README, the newest versions)
-        run: pip install --upgrade --upgrade-strategy eager -e . && pip list
+      - name: Install (README; a fresh runner resolves the newest versions)
+        run: pip install -e .
+
+      - name: Versions
+        run: pip list
 
       - name: Restore the tracking history
         uses: actions/cache/restore@v4
