@@ -54,7 +54,7 @@ def _steps(n_steps: int = 30, solve: float = 0.05, err: float = 0.01, stop: bool
                        x=s_c + a, y=b + lat, psi=0.0, u=speed, v=0.0, r=0.0, tau1=1.35, tau2=0.01 * c,
                        d_ref=b, u_r=0.3, u_rf=0.3 + 0.01 * c, lat_err=lat, ekc=lat / 2,
                        formation_err=abs(lat), solve_time=solve * (1 + 0.5 * np.sin(k)),
-                       iterations=6, solver_ok=True, objective=0.01, mode="track")
+                       iterations=6, solver_ok=True, solver_result="converged", objective=0.01, mode="track")
             rows.append(row)
     return pd.DataFrame(rows)
 
@@ -409,7 +409,7 @@ def qp_report(tmp_path_factory):
     fast["solver_result"] = "converged"
     unconv = _steps(solve=0.002)                        # fastest, but 3 of 30 steps unconverged
     unconv["solver_result"] = np.where(unconv["step"].isin([4, 9, 20]), "unconverged", "converged")
-    older = _steps(solve=0.010)                         # an older steps table: no solver_result
+    older = _steps(solve=0.010).drop(columns=["solver_result"])   # an older steps table: no solver_result
     older.loc[older["step"].isin([1, 2, 3, 5, 8, 13]), "solver_ok"] = False
     extra = {"study": "solvers", "experiment": "speed", "max_steps": 30}
     _job(d, "solvers_ipopt", older, solver="ipopt", solve_time_median_s=0.010, solver_failures=6,
