@@ -68,7 +68,8 @@ CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 CONFIG_NAME = "config"
 
 #: top-level keys that bench keeps for itself (never passed to hoverform)
-BENCH_KEYS = ("task", "viewer", "redo", "retry_failed", "log_rerun", "seed", "study", "experiment")
+BENCH_KEYS = ("task", "viewer", "redo", "retry_failed", "log_rerun", "seed", "study", "experiment",
+              "mlflow")     # mlflow: the settings of hydra/callbacks=mlflow (bench/mlflow.py)
 TASKS = ("run", "size")
 #: top-level keys of hoverform.RunConfig
 RUN_KEYS = tuple(f.name for f in RunConfig.__dataclass_fields__.values())
