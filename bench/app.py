@@ -68,8 +68,9 @@ CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 CONFIG_NAME = "config"
 
 #: top-level keys that bench keeps for itself (never passed to hoverform)
-BENCH_KEYS = ("task", "viewer", "redo", "retry_failed", "log_rerun", "seed", "study", "experiment",
-              "mlflow")     # mlflow: the settings of hydra/callbacks=mlflow (bench/mlflow.py)
+BENCH_KEYS = ("task", "viewer", "redo", "retry_failed", "log_rerun", "seed", "study", "experiment")
+#: top-level keys of the tracker callbacks (hydra/callbacks=mlflow: bench/mlflow.py); not part of a run
+TRACKER_KEYS = ("mlflow",)
 TASKS = ("run", "size")
 #: top-level keys of hoverform.RunConfig
 RUN_KEYS = tuple(f.name for f in RunConfig.__dataclass_fields__.values())
@@ -88,7 +89,7 @@ class BadConfig(Exception):
 
 def split_config(container: dict) -> tuple[dict, dict]:
     """(run dict for hoverform, bench-only dict) of a resolved bench config."""
-    extra = sorted(set(container) - set(RUN_KEYS) - set(BENCH_KEYS))
+    extra = sorted(set(container) - set(RUN_KEYS) - set(BENCH_KEYS) - set(TRACKER_KEYS))
     if extra:
         raise ConfigError(extra[0], container[extra[0]],
                           f"unknown field (run fields: {', '.join(RUN_KEYS)}; bench fields: {', '.join(BENCH_KEYS)})")

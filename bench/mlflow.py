@@ -86,8 +86,6 @@ ARTIFACTS = (records.CONFIG_FILE, records.RESULT_FILE, records.STEPS_FILE, recor
 NOT_PARAMS = ("hydra", "mlflow")
 #: record keys that are numbers but not figures
 NOT_METRICS = ("schema_version",)
-#: per-step histories: metric name -> (steps.parquet column, how the rows of a step are reduced)
-HISTORIES = {"step/solve_time_s": "solve_time", "step/step_time_s": "t_step", "step/formation_err_m": "formation_err"}
 
 RETRY_SECONDS = 120.0
 
