@@ -237,3 +237,24 @@ def test_a_store_that_cannot_be_opened_stops_the_sweep_before_any_job(tmp_path, 
     assert code == 2 and len(err) == 1 and err[0].startswith("bench: error: hydra/callbacks=mlflow:")
     assert "bogus://nowhere" in err[0] and not sweep.exists()
     assert bml.main([str(tmp_path / "missing")]) == 2
+
+
+def test_writes_that_find_the_database_locked_are_retried_and_other_errors_are_not(monkeypatch):
+    calls = []
+
+    def locked_twice():
+        calls.append(1)
+        if len(calls) < 3:
+            raise RuntimeError("(sqlite3.OperationalError) database is locked")
+        return "written"
+
+    def broken():
+        calls.append(1)
+        raise ValueError("INVALID_PARAMETER_VALUE")
+
+    monkeypatch.setattr(bml.time, "sleep", lambda s: None)
+    assert bml._retry(locked_twice) == "written" and len(calls) == 3
+    calls.clear()
+    with pytest.raises(ValueError):
+        bml._retry(broken)
+    assert len(calls) == 1
