@@ -173,10 +173,13 @@ class ReferenceConfig:
     speed every craft starts from and V_c brakes to, since the spatial model is
     singular at rest (spec 5). ``speed``: ``rigid`` (the slot's speed along the
     rigid sweep, spec erratum 10) or ``thesis`` (Algorithm 3's u_ref (1 - kappa d),
-    an approximation; ``transition`` m spread its jumps)."""
+    an approximation; ``transition`` m spread its jumps). ``kink_speed`` (m/s, None:
+    off): V_c slows at its path's curvature switches so that no slot's velocity
+    jumps by more (hoverform.reference.kink_dips)."""
 
-    offset: str = "approximated"
+    offset: str = "exact"
     speed: str = "rigid"
+    kink_speed: float | None = 0.06
     u_ref: float = 0.3
     start_speed: float = 0.05
     transition: float = 0.2
@@ -184,6 +187,8 @@ class ReferenceConfig:
     def __post_init__(self):
         check_choice("reference.offset", self.offset, OFFSETS)
         check_choice("reference.speed", self.speed, SPEEDS)
+        if self.kink_speed is not None:
+            check_real("reference.kink_speed", self.kink_speed, positive=True)
         check_real("reference.u_ref", self.u_ref, positive=True)
         check_real("reference.start_speed", self.start_speed, positive=True)
         check_real("reference.transition", self.transition, positive=True)

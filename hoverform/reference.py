@@ -69,12 +69,17 @@ class Profile:
     s_end: float        # end of the run
     u_ref: float
     u_start: float
+    dips: tuple = ()    # (sigma, u_min, half-length) of each slow-down at a curvature switch
 
     def speed(self, sigma):
         """V_c's reference surge speed (m/s) at its arc length sigma."""
         xk = np.array([self.s_start, self.s_cruise, self.s_brake, self.s_end])
         yk = np.array([self.u_start, self.u_ref, self.u_ref, self.u_start])
-        return smoothstep(xk, yk, sigma)
+        u = smoothstep(xk, yk, sigma)
+        for at, u_min, L in self.dips:
+            t = np.clip(np.abs(np.asarray(sigma, float) - at) / L, 0.0, 1.0)
+            u = np.minimum(u, u_min + (self.u_ref - u_min) * t * t * (3.0 - 2.0 * t))
+        return u
 
 
 class References:
@@ -239,6 +244,33 @@ def brake_length(cfg: ReferenceConfig, drag_per_m: float | None, speed_ratio: fl
     return 1.5 * (speed_ratio * cfg.u_ref - cfg.start_speed) / (BRAKE_SHARE * drag_per_m)
 
 
+def kink_dips(path: Path, formation: Formation, cfg: ReferenceConfig, drag_per_m: float | None,
+              span: tuple[float, float]) -> tuple:
+    """V_c's slow-downs at the curvature switches of its path (``reference.kink_speed``).
+
+    Where V_c's curvature jumps by dkappa, every slot's velocity jumps by
+    u_c |dkappa| |r_k| (the rigid sweep's velocity is (1 - kappa b) T + kappa a N):
+    a kink no craft can follow at speed. V_c slows to kink_speed / (|dkappa| max|r_k|)
+    there, so that no slot's velocity jumps by more than kink_speed (m/s); the
+    ramps down and up take the drag-limited braking length (:func:`brake_length`).
+    """
+    if cfg.kink_speed is None:
+        return ()
+    r_max = float(formation.distances.max())
+    out = []
+    for at in path.switch_points:
+        if not span[0] < at < span[1]:
+            continue
+        dk = abs(float(path.curvature(at + 1e-6)) - float(path.curvature(at - 1e-6)))
+        if dk * r_max * cfg.u_ref <= cfg.kink_speed:
+            continue
+        u_min = max(cfg.start_speed, cfg.kink_speed / (dk * r_max))
+        dcfg = replace(cfg, u_ref=cfg.u_ref, start_speed=u_min)
+        L = max(cfg.transition, brake_length(dcfg, drag_per_m))
+        out.append((float(at), u_min, L))
+    return tuple(out)
+
+
 def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: float,
           dubins_length: float, lead_out: float, drag_per_m: float | None = None) -> References:
     """References for ``formation`` on the modified ``path`` (lead_in + Dubins + lead_out + margin).
@@ -257,6 +289,7 @@ def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: fl
     L = brake_length(cfg, drag_per_m, ratio)
     s_brake = max(lead_in + 0.5 * dubins_length, min(lead_in + dubins_length, s_end - L))
     prof = Profile(s_start=s_start, s_cruise=lead_in, s_brake=s_brake,
-                   s_end=s_end, u_ref=cfg.u_ref, u_start=cfg.start_speed)
+                   s_end=s_end, u_ref=cfg.u_ref, u_start=cfg.start_speed,
+                   dips=kink_dips(path, formation, cfg, drag_per_m, (s_start, s_end)))
     sw = path.switch_points
     return References(path, formation, prof, cfg, sw[(sw > 0) & (sw < prof.s_end + 1e-9)])

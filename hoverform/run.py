@@ -160,6 +160,11 @@ def initial_state(su: Setup) -> np.ndarray:
     xy = path.to_world(s, d)
     x = np.zeros((len(s), 6))
     x[:, :2], x[:, 2] = xy, path.heading(s)
+    if cfg.scenario.initial == "formation":     # along each slot's velocity (the rigid sweep's tangent)
+        sig = refs.profile.s_start
+        k = float(path.curvature(sig))
+        a, b = su.offsets[:, 0], su.offsets[:, 1]
+        x[:, 2] = float(path.heading(sig)) + np.arctan2(k * a, 1.0 - k * b)
     x[:, 3] = refs.u_r_at(s[:, None])[:, 0]
     if cfg.scenario.initial == "line":
         x[:, 3] = x[0, 3]          # abreast, all at V_c's speed

@@ -113,7 +113,7 @@ def test_max_steps_is_a_budget():
 @pytest.mark.parametrize("solver", ["ipopt", "sqp"])
 def test_table_4_3_exact_vs_approximated(solver):
     ex = run("nominal", solver, reference=ReferenceConfig(offset="exact")).summary
-    ap = run("nominal", solver).summary
+    ap = run("nominal", solver, reference=ReferenceConfig(offset="approximated")).summary
     for s in (ex, ap):
         assert s["status"] == "ok" and s["formation_err_max_m"] < BOUND and s["pos_err_max_m"] < BOUND
 

@@ -94,7 +94,7 @@ REAL_POS = ["scenario.radius", "scenario.lead_in", "scenario.lead_out", "referen
             "velocity_updater.t1", "velocity_updater.t2", "velocity_updater.K1_c", "solver.tol"]
 REAL_NONNEG = ["scenario.line_start_s", "mpc.K_d", "mpc.K_u", "mpc.K_U", "mpc.K_dd", "mpc.K_p", "vehicle.tau1_min",
                "velocity_updater.factor_min"]
-NULLABLE_POS = ["mpc.time_horizon", "solver.time_cap", "velocity_updater.factor_max"]
+NULLABLE_POS = ["mpc.time_horizon", "solver.time_cap", "velocity_updater.factor_max", "reference.kink_speed"]
 REAL_OR_LIST = ["velocity_updater.K1", "velocity_updater.K2"]
 INTS = {"mpc.n_points": 2, "formation.size": 1, "solver.max_iter": 1, "solver.max_failures": 1,
         "plant.substeps": 1, "max_steps": 1}

@@ -2,9 +2,10 @@
 # Step time and NLP size against formation size (the measured Table 3-1 / Fig. 3-13):
 #   python -m bench +experiment=scaling
 # Grids of 1 .. 1024 members on the thesis U-turn fitted to the formation
-# (scenario=scaling). A run is a budget of steps (max_steps): its figures are
-# step times, not the whole path. The NLP solvers and the time-domain baseline
-# stop at 64 members (an IPOPT step of a 64-member grid takes about a second).
+# (scenario=scaling, radius 5x the largest member distance). Every run flies
+# the whole path (max_steps is a budget above the longest run), so its max
+# formation error covers both turns. The NLP solvers and the time-domain
+# baseline stop at 16 members (sqp at 8): their steps grow to seconds.
 experiment:
   name: scaling
   description: grids of 1..1024 members, fast solver vs NLP solvers and the time-domain baseline
@@ -14,22 +15,36 @@ experiment:
       formation: grid
       formation.size: 1,2,4,8,16,32,64,128,256,512,1024
       solver: rti_daqp
-      max_steps: 100
+      max_steps: 4000          # to the end of the path at every size (the 1024 grid: ~3900 steps)
       log_rerun: false
-    nlp:
+    kinds:                     # every other formation kind at 64 and 256 members, to the end
+      scenario: scaling
+      formation: line,wedge,column
+      formation.size: 64,256
+      solver: rti_daqp
+      max_steps: 4000
+      log_rerun: false
+    nlp:                       # to the end of the path
       scenario: scaling
       formation: grid
-      formation.size: 1,2,4,8,16,32,64
-      solver: ipopt,sqp
-      max_steps: 40
+      formation.size: 1,2,4,8,16
+      solver: ipopt
+      max_steps: 4000
+      log_rerun: false
+    nlp_sqp:                   # sqp takes ~1 s per step at 16 members: up to 8
+      scenario: scaling
+      formation: grid
+      formation.size: 1,2,4,8
+      solver: sqp
+      max_steps: 4000
       log_rerun: false
     time_domain:
       scenario: scaling
       formation: grid
-      formation.size: 1,2,4,8,16,32,64
+      formation.size: 1,2,4,8,16
       mpc.formulation: time
-      solver: ipopt,sqp        # the time-domain OCP couples craft: no per-craft blocks for RTI
-      max_steps: 40
+      solver: ipopt             # the time-domain OCP couples craft: no per-craft blocks for RTI
+      max_steps: 4000
       log_rerun: false
     sizes:                     # NLP sizes of both formulations (Table 3-1), no closed loop
       task: size
