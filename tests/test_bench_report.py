@@ -343,14 +343,14 @@ def test_scaling_section(perf_report):
     path, md = perf_report
     sec = md.split("## 8. Scaling")[1].split("## Every run")[0]
     assert "Skipped" not in sec
-    assert "grows at most linearly" in sec and "members^0.90" in sec and "rti_daqp, spatial" in sec
-    assert "16, 32, 64 members" in sec
+    # three sizes of 16 members or more: too few to fit a growth exponent (5 needed)
+    assert "not fitted" in sec and "fewer than 5 formation sizes" in sec and "rti_daqp, spatial" in sec
     table = sec.split("### Time per step")[1].split("### NLP size")[0]
     row64 = next(ln for ln in table.splitlines() if ln.startswith("| 64 "))
     assert "rti_daqp, spatial" in row64 and "| yes " in row64 and "| ok " in row64
     row16 = [ln for ln in table.splitlines() if ln.startswith("| 16 ")]
     assert len(row16) == 3 and any("ipopt, spatial" in ln and "| no " in ln for ln in row16)
-    assert "not a failure" in sec and "failed" not in table
+    assert "reached end" in table and "max formation error (m)" in table and "failed" not in table
     nlp = sec.split("### NLP size")[1]
     assert "| 16 " in nlp and "nonzeros" in nlp and "| time" in nlp and "| spatial" in nlp
     figs = path.parent / "figures"
@@ -362,7 +362,7 @@ def test_scaling_section(perf_report):
 
 def test_scaling_superlinear_and_too_few_sizes(tmp_path):
     d = tmp_path / "superlinear"
-    for m in (16, 64, 256):
+    for m in (16, 32, 64, 128, 256):
         _scaling_job(d, "rti_daqp", "spatial", m, 1e-5 * m ** 1.6)
     md = build([d]).read_text()
     assert "members^1.60" in md and "does not grow at most linearly" in md

@@ -106,9 +106,15 @@ def section_offset(ctx: Ctx) -> str:
     st = studies.study(ctx.df, "nominal", "offset")
     if st is None:
         return "\n".join(out + [_skip("no nominal runs differing only in the offset")])
+    g0 = st.groups[0].rows.iloc[0] if st.groups else None
+    cap = ("" if g0 is None else
+           f"Ours: N = {g0.get('n_points')} {g0.get('nodes')} points, H = {g0.get('horizon_m')} m, "
+           f"Ts = {g0.get('sample_time_s')} s, solver {g0.get('solver')}, the {g0.get('vehicle', 'mvwt')} craft and "
+           "the library's weights (README, departures); the thesis: SNOPT, Table 4-2, its own craft. ")
     out += [_machines_line(_rows_of(st)), "", fmt.table(tables.offset_rows(st)), "",
-            "Position error: our absolute lateral error |d - d_ref| to the exact reference; "
-            "formation error: the vector error of spec 8."]
+            cap + "The thesis's *position error in formation* is compared with our E_kc (the same "
+            "measure: |r_k| - |p_k - p_c|) and beside it the stricter vector formation error of spec 8; "
+            "our lateral error |d - d_ref| (to the exact reference) is listed apart."]
     return "\n".join(out)
 
 
@@ -425,8 +431,8 @@ def growth_statement(all_series) -> str:
         return "Growth: no solve times to fit."
     fit = studies.growth(best, min_size=FIT_MIN_MEMBERS)
     if fit is None:
-        return (f"Growth: not fitted; the fastest solver ({best.label}) has fewer than two formation "
-                f"sizes of {FIT_MIN_MEMBERS} members or more.")
+        return (f"Growth: not fitted; the fastest solver ({best.label}) has fewer than "
+                f"{studies.MIN_FIT_SIZES} formation sizes of {FIT_MIN_MEMBERS} members or more.")
     b, used = fit
     verdict = (f"grows at most linearly (exponent ≤ {LINEAR_EXPONENT:g})" if b <= LINEAR_EXPONENT
                else f"does not grow at most linearly (exponent > {LINEAR_EXPONENT:g})")
@@ -443,6 +449,48 @@ def _exponent_rows(all_series) -> list[dict]:
                      f"exponent of median step (≥ {FIT_MIN_MEMBERS} members)":
                          _fmt_fit(studies.growth(s, "step_time_median_s", FIT_MIN_MEMBERS))})
     return rows
+
+
+def _formulation_comparison(all_series) -> list[str]:
+    """Spatial vs time-domain OCP with the same solver, per size: time, iterations,
+    time per iteration and NLP structure (the thesis claims the spatial one is cheaper)."""
+    by = {}
+    for s in all_series:
+        for n, p in zip(s.sizes, s.points):
+            f = p.figures
+            by.setdefault((str(f.get("solver")), n), {})[str(f.get("formulation"))] = f
+    rows, ratios = [], []
+    for (solver, n), pair in sorted(by.items(), key=lambda kv: (kv[0][0], kv[0][1])):
+        if "spatial" not in pair or "time" not in pair:
+            continue
+        row = {"solver": solver, "members": str(n)}
+        for form in ("spatial", "time"):
+            f = pair[form]
+            t, it = f.get("solve_time_median_s"), f.get("iterations_mean")
+            per = t / it if isinstance(t, (int, float)) and isinstance(it, (int, float)) and it else None
+            row.update({f"{form}: status": fmt.text(f.get("status")),
+                        f"{form}: max formation error (m)": fmt.num(f.get("formation_err_max_m")),
+                        f"{form}: solve median (ms)": fmt.ms(t), f"{form}: iterations": fmt.num(it),
+                        f"{form}: ms per iteration": fmt.ms(per),
+                        f"{form}: constraints": fmt.integer(f.get("nlp_constraints")),
+                        f"{form}: nonzeros": fmt.integer(f.get("nlp_nonzeros"))})
+            if form == "time" and isinstance(t, (int, float)):
+                ts = pair["spatial"].get("solve_time_median_s")
+                if isinstance(ts, (int, float)) and t > 0:
+                    ratios.append((solver, n, ts / t))
+        rows.append(row)
+    if not rows:
+        return []
+    faster = [r for r in ratios if r[2] > 1]
+    verdict = (f"The time-domain OCP solves faster than the spatial one in {len(faster)} of {len(ratios)} "
+               "pairs (against the thesis's claim, Fig. 3-13)" if faster else
+               f"The spatial OCP solves faster than the time-domain one in all {len(ratios)} pairs (as the thesis claims)")
+    return ["### Spatial vs time-domain OCP (same solver, same formation)", "",
+            verdict + ". Per pair: the median solve time, the mean iterations and the time per iteration, and "
+            "the NLP's structure. The spatial OCP has fewer states (5 vs 6 per node) but its multiplied-form "
+            "dynamics and progress constraints add rows and nonzeros, and its path-length dynamics are "
+            "stiffer at low speed, which costs iterations; the time-domain OCP here is trajectory tracking "
+            "with the same collocation.", "", fmt.table(rows), ""]
 
 
 def _fmt_fit(fit) -> str:
@@ -463,13 +511,18 @@ def section_scaling(ctx: Ctx) -> str:
         ts = tables.distinct(rows, "sample_time_s")
         failed = int(rows["status"].astype(str).eq("failed").sum())
         out += [_machines_line(rows), "",
-                "A scaling run is a budget of `max_steps` steps on the U-turn fitted to the formation: "
-                "status ok with the end of the path not reached is the normal outcome, not a failure"
+                "A scaling run flies the U-turn fitted to the formation for at most `max_steps` steps "
+                "(*reached end* says whether the whole path was flown; its max formation error is over "
+                "everything flown)"
                 + (f" ({failed} run(s) failed: see their status)." if failed else "."),
                 "Times in ms; *all steps under Ts*: no solve and no controller step longer than the "
                 "sample time.", "",
                 fmt.table(tables.scaling_rows(runs)), "",
-                growth_statement(runs), "", fmt.table(_exponent_rows(runs)), "",
+                growth_statement(runs), "",
+                f"Exponents are fitted over at least {studies.MIN_FIT_SIZES} sizes of "
+                f"{FIT_MIN_MEMBERS} members or more (a dash: fewer were run).", "",
+                fmt.table(_exponent_rows(runs)), "",
+                *_formulation_comparison(runs),
                 ctx.image(figures.scaling(runs, float(ts[0]) if len(ts) == 1 else None, studies.fastest(runs),
                                           ctx.fig("scaling_time")),
                           "time per step vs formation size (log-log)"), ""]

@@ -299,13 +299,17 @@ def fastest(all_series: list[Series], key: str = "solve_time_median_s") -> Serie
     return min(measured, key=lambda s: s.values(key)[np.isfinite(s.values(key))][-1])
 
 
+#: a growth exponent is fitted over this many formation sizes at least (fewer: left out)
+MIN_FIT_SIZES = 5
+
+
 def growth(s: Series, key: str = "solve_time_median_s", min_size: int = 16) -> tuple[float, list[int]] | None:
     """The exponent b of ``key`` ~ members^b fitted on log-log over the sizes >=
-    ``min_size`` (with the sizes used), or None with fewer than two such sizes."""
+    ``min_size`` (with the sizes used), or None with fewer than MIN_FIT_SIZES such sizes."""
     n = np.array(s.sizes, dtype=float)
     y = s.values(key)
     ok = (n >= min_size) & np.isfinite(y) & (y > 0)
-    if len(np.unique(n[ok])) < 2:
+    if len(np.unique(n[ok])) < MIN_FIT_SIZES:
         return None
     slope = np.polyfit(np.log(n[ok]), np.log(y[ok]), 1)[0]
     return float(slope), [int(v) for v in n[ok]]

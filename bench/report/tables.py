@@ -22,17 +22,20 @@ ERRORS = [("max position error (m)", "pos_err_max_m", fmt.num),
           ("max E_kc (m)", "ekc_max_m", fmt.num),
           ("mean E_kc (m)", "ekc_mean_m", fmt.num)]
 
-#: Table 4-3's rows, then the rows only we have
-TABLE_4_3_ROWS = [("max computation time (s)", "solve_time_max_s", fmt.num),
-                  ("mean computation time (s)", "solve_time_mean_s", fmt.num),
-                  ("max position error (m)", "pos_err_max_m", fmt.num),
-                  ("mean position error (m)", "pos_err_mean_m", fmt.num),
-                  ("median computation time (s)", "solve_time_median_s", fmt.num),
-                  ("p95 computation time (s)", "solve_time_p95_s", fmt.num),
-                  ("steps over Ts", "rt_violations", fmt.integer),
-                  ("max formation error (m)", "formation_err_max_m", fmt.num),
-                  ("max E_kc (m)", "ekc_max_m", fmt.num),
-                  ("runs", "runs", fmt.integer)]
+#: Table 4-3's rows (label, the thesis's key, our key), then the rows only we have (no thesis key):
+#: the thesis's "position error in formation" is its E_kc, so it is compared with our E_kc
+TABLE_4_3_ROWS = [("status", None, "status", fmt.text),
+                  ("max computation time (s)", "solve_time_max_s", "solve_time_max_s", fmt.num),
+                  ("mean computation time (s)", "solve_time_mean_s", "solve_time_mean_s", fmt.num),
+                  ("max position error in formation, E_kc (m)", "pos_err_max_m", "ekc_max_m", fmt.num),
+                  ("mean position error in formation, E_kc (m)", "pos_err_mean_m", "ekc_mean_m", fmt.num),
+                  ("max vector formation error (m)", None, "formation_err_max_m", fmt.num),
+                  ("mean vector formation error (m)", None, "formation_err_mean_m", fmt.num),
+                  ("max lateral error |d - d_ref| (m)", None, "pos_err_max_m", fmt.num),
+                  ("median computation time (s)", None, "solve_time_median_s", fmt.num),
+                  ("p95 computation time (s)", None, "solve_time_p95_s", fmt.num),
+                  ("steps over Ts", None, "rt_violations", fmt.integer),
+                  ("runs", None, "runs", fmt.integer)]
 
 
 def cells(g: Group, spec) -> dict:
@@ -132,10 +135,13 @@ def offset_rows(study: Study) -> list[dict]:
         if str(g.key["offset"]) not in thesis.TABLE_4_3:
             columns.append((f"ours: {study.label(g)}", g, g.key["offset"]))
     rows = []
-    for label, key, f in TABLE_4_3_ROWS:
+    for label, thesis_key, key, f in TABLE_4_3_ROWS:
         row = {"": label}
         for title, g, offset in columns:
-            value = thesis.TABLE_4_3[offset].get(key) if g is None else g.figures.get(key)
+            if g is None:
+                value = thesis.TABLE_4_3[offset].get(thesis_key) if thesis_key else None
+            else:
+                value = g.figures.get(key)
             row[title] = f(value)
         rows.append(row)
     return rows
@@ -345,7 +351,9 @@ def scaling_rows(all_series) -> list[dict]:
             rows.append((n, s.label, {
                 "members": str(n), "vehicles": fmt.integer(f.get("n_vehicles")),
                 "solver, formulation": fmt.text(s.label), "runs": fmt.integer(f["runs"]),
-                "status": fmt.text(f.get("status")), "steps": fmt.integer(f.get("n_steps")),
+                "status": fmt.text(f.get("status")), "reached end": fmt.yes_no(f.get("reached_end")),
+                "steps": fmt.integer(f.get("n_steps")),
+                "max formation error (m)": fmt.num(f.get("formation_err_max_m")),
                 "solve median (ms)": fmt.ms(f.get("solve_time_median_s")),
                 "solve max (ms)": fmt.ms(f.get("solve_time_max_s")),
                 "step median (ms)": fmt.ms(f.get("step_time_median_s")),
