@@ -214,6 +214,19 @@ class References:
         f = x - i
         return self.s_of_sigma[:, i] * (1 - f) + self.s_of_sigma[:, i + 1] * f
 
+    def slot_speed(self, sigma: float) -> np.ndarray:
+        """Reference speed (m/s) of every craft's slot when V_c is at sigma (n_craft,).
+
+        ``rigid``: exactly u_c(sigma) |dp_k/dsigma| (no table, so no smearing of the
+        jumps at V_c's switch points); ``thesis``: the table at the slot. The
+        controller reads the tables (``u_r_at`` at ``slot_s_at``), which equal this
+        to rounding except inside the one table cell where a switch's jump lies.
+        """
+        if self.cfg.speed != "rigid":
+            return self.u_r_at(self.slot_s_at(sigma)[:, None])[:, 0]
+        k = float(self.path.curvature(sigma))
+        return float(self.profile.speed(sigma)) * slot_speed_ratio(k, self.offsets[:, 0], self.offsets[:, 1])
+
     def kappa_at(self, s, craft=None):
         return self._lookup(self.kappa, s, craft)
 

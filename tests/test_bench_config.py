@@ -129,8 +129,9 @@ def test_thesis_experiment_expands_every_study_into_one_sweep():
     for j in sw.jobs:
         by_study.setdefault(j.study, []).append(j)
     assert {k: len(v) for k, v in by_study.items()} == {
-        "solvers": 2, "offset": 2, "warm_start": 2, "updater": 2, "cases": 3, "size": 14}
-    assert len({j.name for j in sw.jobs}) == len(sw.jobs) == 25
+        "solvers": 2, "offset": 2, "warm_start": 2, "updater": 2, "cases": 3, "thesis_config": 6,
+        "transcription_b8": 6, "transcription": 10, "size": 14}
+    assert len({j.name for j in sw.jobs}) == len(sw.jobs) == 47
     assert all(j.name.startswith(f"study-{j.study}_") and "=" not in j.name for j in sw.jobs)
     size = by_study["size"]
     assert {dict(j.pairs)["formation.size"] for j in size} == {"1", "2", "4", "8", "16", "32", "64"}

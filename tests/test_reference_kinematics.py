@@ -17,6 +17,7 @@ from hoverform import reference, scenarios
 from hoverform.config import FormationConfig, ReferenceConfig, ScenarioConfig
 from hoverform.dubins import shortest_path
 from hoverform.path import Path
+from hoverform.vehicle import VehicleParams
 
 TS = 0.2         # s, the sample time at which the slot error is checked
 
@@ -27,8 +28,9 @@ def build(form_cfg: FormationConfig, sc: ScenarioConfig, ref_cfg: ReferenceConfi
         sc = scenarios.fit(sc, form)
     dub = shortest_path(sc.start, sc.goal, sc.radius)
     path = Path.from_dubins(dub, sc.lead_in, sc.lead_out).extended(1.0 + form.extent_ahead)
+    vp = VehicleParams()       # the default craft's drag sets the braking and kink ramps, as in a run
     return reference.build(path, form, ref_cfg, lead_in=sc.lead_in, dubins_length=dub.length,
-                           lead_out=sc.lead_out), path
+                           lead_out=sc.lead_out, drag_per_m=vp.du / vp.m), path
 
 
 def replay(refs: reference.References, path: Path, t_end: float | None = None):
@@ -50,7 +52,9 @@ def replay(refs: reference.References, path: Path, t_end: float | None = None):
         sg, sk = y[:1], y[1:]
         # along its reference curve at u_r: ds_k/dt = u_r / |dp/ds_k|
         dp = np.linalg.norm(world(sk + h) - world(sk - h), axis=1) / (2 * h)
-        return np.r_[prof.speed(sg), refs.u_r_at(sk[:, None], craft)[:, 0] / dp]
+        # the reference speed as the controller reads it: at the member's slot (References.slot_s_at)
+        u = refs.slot_speed(float(sg[0]))[1:]
+        return np.r_[prof.speed(sg), u / dp]
 
     def braking(_t, y):
         return y[0] - prof.s_brake
