@@ -8,6 +8,7 @@ every Ts: plant state -> path coordinates -> velocity updater -> solve -> plant
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,7 @@ from .plant import Plant
 from .result import STEP_COLUMNS, Observer, RunResult, StepData
 from .solvers import make as make_solver
 from .spatial import Q_MIN
+from .vehicle import UNSUPPORTED
 
 STOPPED = 0.01      # m/s: below this every craft counts as stopped after OFF
 STOP_TIMEOUT = 20.0  # s of braking after OFF before the run is ended anyway
@@ -115,6 +117,9 @@ def validate(cfg: RunConfig) -> tuple[Path, Formation, reference.References, upd
                           "the time-domain baseline couples craft through its formation term: central only")
     collocation(mpc.nodes, mpc.n_points)
     make_solver(cfg.solver)
+    families, why = UNSUPPORTED.get(cfg.vehicle.name, ((), ""))
+    if mpc.nodes in families:
+        warnings.warn(f"vehicle {cfg.vehicle.name} is unsupported with mpc.nodes={mpc.nodes}: {why}", stacklevel=2)
     return path, form, refs, updater.gains(cfg.velocity_updater, form.k2_signs())
 
 

@@ -71,6 +71,15 @@ PRESETS = {
                            source="58 g micro hovercraft (published set quoted in the spec)"),
 }
 
+#: preset -> (node families it does not fly inside the 5 cm bound on the thesis path, why);
+#: measured by ``python -m bench +experiment=presets`` (README, departures)
+UNSUPPORTED = {
+    "micro": (("lgl", "cgl", "lg", "radau"),
+              "the 58 g craft flies every formation kind inside 5 cm only with mpc.nodes=lgr (2.6-4.6 cm); "
+              "with lgl it ends off (0.3-0.6 m) and with cgl up to 10 cm: its yaw is 17 times slower "
+              "(Iz/dr = 1.9 s) and its fans 150 times weaker than the MVWT's"),
+}
+
 
 def rates_np(x: np.ndarray, U: np.ndarray, p: VehicleParams) -> np.ndarray:
     """Time derivative of states ``x`` (..., 6) under inputs ``U`` (..., 2); NumPy, vectorised."""

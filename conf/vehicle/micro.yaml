@@ -1,4 +1,5 @@
-# hoverform.vehicle.PRESETS["micro"]
+# hoverform.vehicle.PRESETS["micro"]. Supported with mpc.nodes=lgr only (hoverform.vehicle.UNSUPPORTED):
+# every formation kind inside 5 cm (2.6-4.6 cm) with lgr; with lgl it ends off, with cgl up to 10 cm.
 name: micro
 m: 0.0583
 Iz: 8.8e-05
