@@ -11,7 +11,10 @@ How a sweep runs
    experiment's ``experiment.studies`` ({study: {key: values}}), of each study's
    cartesian product with the command-line overrides (these apply to every study
    and win over a study's value for the same key; ``hydra.sweeper.params`` does
-   not apply). Every job of an experiment carries ``study=<name>``.
+   not apply). Every job of an experiment carries ``study=<name>``. With
+   ``experiment.repeat: R`` (default 1) every job runs R times, interleaved:
+   first repetition 1 of every job, then repetition 2, ...; a repetition
+   carries ``rep=<r>`` (kept in its record) and its folder ends in ``_rep-<r>``.
 3. Validate every job before anything runs: compose it with Hydra, resolve it,
    translate it to ``hoverform.RunConfig`` (``hoverform.config.from_dict``) and
    check the bench-only keys and the solver plug-in. The first bad job ends the
@@ -68,7 +71,7 @@ CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 CONFIG_NAME = "config"
 
 #: top-level keys that bench keeps for itself (never passed to hoverform)
-BENCH_KEYS = ("task", "viewer", "redo", "retry_failed", "log_rerun", "seed", "study", "experiment")
+BENCH_KEYS = ("task", "viewer", "redo", "retry_failed", "log_rerun", "seed", "study", "experiment", "rep")
 TASKS = ("run", "size")
 #: top-level keys of hoverform.RunConfig
 RUN_KEYS = tuple(f.name for f in RunConfig.__dataclass_fields__.values())
@@ -114,13 +117,18 @@ def check_bench(bench: dict) -> dict:
         raise ConfigError("seed", seed, "must be a non-negative integer or null")
     if out.get("study") is not None and not isinstance(out["study"], str):
         raise ConfigError("study", out["study"], "must be a study name")
+    rep = out.get("rep")
+    if rep is not None and (isinstance(rep, bool) or not isinstance(rep, int) or rep < 1):
+        raise ConfigError("rep", rep, "must be a repetition number >= 1 or null")
     exp = out.get("experiment")
     if exp is not None:
         if not isinstance(exp, dict):
             raise ConfigError("experiment", exp, "must be a mapping {name, description, studies}")
-        unknown = sorted(set(exp) - {"name", "description", "studies"})
+        unknown = sorted(set(exp) - {"name", "description", "studies", "repeat"})
         if unknown:
-            raise ConfigError(f"experiment.{unknown[0]}", exp[unknown[0]], "unknown field (name, description, studies)")
+            raise ConfigError(f"experiment.{unknown[0]}", exp[unknown[0]],
+                              "unknown field (name, description, studies, repeat)")
+        _repeat(exp.get("repeat"))
         studies = exp.get("studies") or {}
         if not isinstance(studies, dict):
             raise ConfigError("experiment.studies", studies, "must be a mapping {study: {key: values}}")
@@ -206,6 +214,15 @@ def job_name(pairs, name_keys) -> str:
     return name
 
 
+def _repeat(value) -> int:
+    """``experiment.repeat`` as a count (null: 1); ConfigError otherwise."""
+    if value is None:
+        return 1
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError("experiment.repeat", value, "must be an integer >= 1")
+    return value
+
+
 def plan(cfg: DictConfig, parser) -> list[Job]:
     """The jobs of the sweep ``cfg`` (composed in MULTIRUN mode), in launch order."""
     cli = list(OmegaConf.to_container(cfg.hydra.overrides.task, resolve=False))
@@ -246,6 +263,10 @@ def plan(cfg: DictConfig, parser) -> list[Job]:
                 name = f"{name}_{records.config_hash(list(key))[:8]}"
             names[name] = pairs
             jobs.append(Job(name=name, pairs=pairs, study=study))
+    repeat = _repeat(experiment.get("repeat")) if experiment is not None else 1
+    if repeat > 1:      # interleaved: repetition r of every job before repetition r + 1 of any
+        jobs = [Job(name=f"{j.name}_rep-{r}", pairs=j.pairs + [("rep", str(r))], study=j.study)
+                for r in range(1, repeat + 1) for j in jobs]
     return jobs
 
 
@@ -319,7 +340,7 @@ def _identity(cfg: RunConfig, bench: dict, rid: str) -> dict:
     exp = bench.get("experiment") or {}
     return {
         "schema_version": records.SCHEMA_VERSION, "run_id": rid, "task": bench["task"],
-        "study": bench.get("study"), "experiment": exp.get("name"),
+        "study": bench.get("study"), "experiment": exp.get("name"), "rep": bench.get("rep"),
         "scenario": cfg.scenario.name, "solver": cfg.solver.id,
         "formulation": m.formulation, "decomposition": m.decomposition, "nodes": m.nodes,
         "n_points": m.n_points, "horizon_m": float(m.horizon), "sample_time_s": float(m.sample_time),

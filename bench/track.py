@@ -42,14 +42,40 @@ Kinds of figure (``--only`` picks the kinds that are compared; all are written):
   machine; a ratio measured in one sweep on one machine mostly does not. The
   IPOPT jobs themselves have no timing figure.
 
-Tolerances (``abs`` + ``rel``, stated in the baseline file under
-``tolerances``, per kind and optionally per figure; defaults in
-:data:`DEFAULT_TOLERANCES`): a smaller-is-better figure regresses when
-``now > base + abs + rel * |base|``, a larger-is-better one when
-``now < base - abs - rel * |base|``. A figure that got better beyond its
-tolerance passes with a note (the baseline is stale: regenerate it). A figure
-that has a value in the baseline and none now (e.g. its job failed) regresses;
-a figure not in the baseline is reported as new and not compared.
+Repetitions (``experiment.repeat``, bench.app): the folders ``<job>_rep-<r>``
+of one job are one tracked job ``<job>``. Its solve times are, per step index,
+the minimum over the repetitions (of ``steps.parquet``: the noise of a shared
+machine only ever adds time), and the timing figures are the median and max
+over the steps of those minima, over the same of its IPOPT job. The other
+figures come from its lowest repetition (a failed repetition wins: its status
+is the job's). A job whose records say ``solver`` X (``solver.label``) while its
+folder says ``solver-Y`` (the fault plug-in standing in for X) is named
+``solver-X``: the regression injector of ``conf/solver/fault_slowdown.yaml``
+produces the figures of sqp.
+
+Tolerances (stated in the baseline file under ``tolerances``, per kind and
+optionally per figure, each with its ``reason``; defaults in :data:`SPECS` and
+:data:`KIND_TOLERANCES`): ``abs`` + ``rel`` for accuracy and iterations: a
+smaller-is-better figure regresses when ``now > base + abs + rel * |base|``, a
+larger-is-better one when ``now < base - abs - rel * |base|``. Timing figures
+(as asv does it) regress only when BOTH ``now > factor * base`` AND a one-sided
+Mann-Whitney U test (``test: mannwhitneyu``, ``scipy.stats.mannwhitneyu``,
+``alternative="greater"``) of the job's per-step samples now against those
+stored in the baseline gives ``p < alpha``. A job's per-step samples are its
+per-step minimum solve times over the same-step minimum of its IPOPT job
+(dimensionless; stored in the baseline under ``samples``, 4 significant
+digits, at most :data:`MAX_SAMPLES` order statistics); both timing figures of
+a job are tested on them (a max that rose while the per-step distribution did
+not move is one noisy solve). A timing figure over its factor without a
+significant test is listed as such, not as a regression; without samples on
+either side (an old baseline, a sweep without steps.parquet) the factor alone
+decides and the limit says so. Version-1 baselines (``abs`` + ``rel`` timing
+tolerances, no samples) still load and compare as they used to.
+
+A figure that got better beyond its tolerance passes with a note (the baseline
+is stale: regenerate it). A figure that has a value in the baseline and none
+now (e.g. its job failed) regresses; a figure not in the baseline is reported
+as new and not compared.
 
 Exit codes: 0 (no regression, or baseline written), 1 (regression), 2 (no
 such sweep dir, no valid record in it, baseline missing or corrupt, bad
@@ -66,14 +92,22 @@ import re
 import sys
 import warnings
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
 from bench import records
 
 BASELINE_FORMAT = "bench.track baseline"
-BASELINE_VERSION = 1
+BASELINE_VERSION = 2
+#: versions this module reads (1: abs + rel timing tolerances, no per-step samples)
+BASELINE_VERSIONS = (1, 2)
+#: the statistical tests a timing tolerance may name
+TESTS = ("mannwhitneyu",)
+#: at most this many per-step samples per job are stored in a baseline (evenly spaced order statistics)
+MAX_SAMPLES = 400
+#: significant digits of a stored per-step sample
+SAMPLE_DIGITS = 4
 LATEST_FILE = "latest.json"
 HISTORY_FILE = "history.jsonl"
 PLOTS_DIR = "plots"
@@ -91,14 +125,34 @@ MISSING = "missing"
 
 @dataclass(frozen=True)
 class Spec:
-    """A tracked figure: the record key it comes from, its kind, unit, and which way is better."""
+    """A tracked figure: the record key it comes from, its kind, unit, which way is
+    better, and its own tolerance (with the reason for it) where the kind's does not fit."""
 
     figure: str
     kind: str
     unit: str
     better: str                 # equal (deterministic) | smaller | larger
-    source: str | None = None   # timing: the record key of the solve time
+    source: str | None = None   # timing: the record key (and steps column) of the solve time
+    tolerance: dict | None = None
 
+
+_MWU = {"test": "mannwhitneyu"}
+
+#: the tolerance of each kind (a Spec's own tolerance wins), with its reason
+KIND_TOLERANCES: dict = {
+    ACCURACY: {"abs": 0.002, "rel": 0.2, "reason": (
+        "2 mm + 20 %: a doubled formation error fails, a re-run passes (the loop is deterministic "
+        "here; the margin is for other machines and library versions)")},
+    ITERATIONS: {"abs": 1.0, "rel": 0.2, "reason": (
+        "1 iteration + 20 %: deterministic here, a band for other machines and library versions")},
+    TIMING: {"factor": 1.25, "alpha": 0.01, **_MWU, "reason": (
+        "asv's rule: a change counts only past a factor AND a significant Mann-Whitney U test. "
+        "Ratios of per-step minima over 3 interleaved repetitions against the same-run ipopt; "
+        "single-run median ratios of one job moved 0.57 -> 0.36 and 0.684 -> 1.31 between sweeps "
+        "of the same code on a loaded 2-core machine (issue 11), so no threshold alone is safe. "
+        "1.25x: half-way (geometric) between no change and the 1.5x slowdown the injector must "
+        "catch; alpha 0.01: one-sided, per figure")},
+}
 
 SPECS: tuple[Spec, ...] = (
     Spec("status", DETERMINISTIC, "", "equal"),
@@ -112,35 +166,24 @@ SPECS: tuple[Spec, ...] = (
     Spec("formation_err_max_m", ACCURACY, "m", "smaller"),
     Spec("formation_err_mean_m", ACCURACY, "m", "smaller"),
     Spec("ekc_max_m", ACCURACY, "m", "smaller"),
-    Spec("converge_length_m", ACCURACY, "m", "smaller"),
-    Spec("min_separation_m", ACCURACY, "m", "larger"),
+    Spec("converge_length_m", ACCURACY, "m", "smaller", tolerance={"abs": 0.1, "rel": 0.2, "reason": (
+        "moves in whole steps (~0.05 m per step): two steps + 20 %")}),
+    Spec("min_separation_m", ACCURACY, "m", "larger", tolerance={"abs": 0.002, "rel": 0.05, "reason": (
+        "a safety margin: 2 mm + 5 % closer fails")}),
     Spec("iterations_mean", ITERATIONS, "iterations", "smaller"),
-    Spec("solver_failures", ITERATIONS, "solves", "smaller"),
+    Spec("solver_failures", ITERATIONS, "solves", "smaller", tolerance={"abs": 0, "rel": 0, "reason": (
+        "any new solver failure fails")}),
     Spec("solve_time_median_ratio", TIMING, f"x {REFERENCE_SOLVER}", "smaller", "solve_time_median_s"),
-    Spec("solve_time_max_ratio", TIMING, f"x {REFERENCE_SOLVER}", "smaller", "solve_time_max_s"),
+    Spec("solve_time_max_ratio", TIMING, f"x {REFERENCE_SOLVER}", "smaller", "solve_time_max_s",
+         tolerance={"factor": 2.0, "alpha": 0.01, **_MWU, "reason": (
+             "one solve decides a max: single-run max ratios moved 1.6 -> 4.0 between sweeps of the same "
+             "code; 2x, and the same per-step test as the median (a max that rose while the per-step "
+             "distribution did not move is one noisy solve)")}),
 )
 SPEC = {s.figure: s for s in SPECS}
 
-#: tolerances written into a new baseline: per kind, then per figure (which wins).
-#: Accuracy: 2 mm + 20 % (a doubled formation error fails, a re-run passes: the
-#: loop is deterministic here, the margin is for other machines and libraries);
-#: converge_length_m moves in whole steps (~0.05 m), min_separation_m gets 5 %;
-#: any new solver failure fails. Timing ratios are noisy: between two nightly sweeps
-#: of the same code on one 2-core machine, median ratios of one job went 0.57 -> 0.36
-#: and 0.53 -> 0.78, a max ratio 1.6 -> 4.0 (one solve decides a max): so
-#: +0.1 + 75 % for the median (a solver twice as slow against IPOPT fails) and
-#: +0.5 + 200 % for the max.
-DEFAULT_TOLERANCES: dict = {
-    ACCURACY: {"abs": 0.002, "rel": 0.2},
-    ITERATIONS: {"abs": 1.0, "rel": 0.2},
-    TIMING: {"abs": 0.1, "rel": 0.75},
-    "figures": {
-        "converge_length_m": {"abs": 0.1, "rel": 0.2},
-        "min_separation_m": {"abs": 0.002, "rel": 0.05},
-        "solver_failures": {"abs": 0, "rel": 0},
-        "solve_time_max_ratio": {"abs": 0.5, "rel": 2.0},
-    },
-}
+#: tolerances written into a new baseline: per kind, then per figure (which wins)
+DEFAULT_TOLERANCES: dict = {**KIND_TOLERANCES, "figures": {s.figure: s.tolerance for s in SPECS if s.tolerance}}
 
 #: record keys that identify a job's configuration apart from its solver (fallback
 #: pairing when a job folder has no readable config.yaml)
@@ -159,11 +202,12 @@ class TrackError(Exception):
 
 @dataclass
 class Figure:
-    """One tracked figure of one job of one sweep."""
+    """One tracked figure of one job of one sweep (timing: with the job's per-step samples)."""
 
     job: str
     figure: str
     value: object               # str | bool | int | float | None
+    samples: list | None = None  # timing: per-step min solve time / the ipopt job's, per step
 
     @property
     def name(self) -> str:
@@ -176,7 +220,10 @@ class Figure:
 
 @dataclass
 class Sweep:
-    """The valid records of a sweep dir and what was skipped reading it."""
+    """The valid records of a sweep dir and what was skipped reading it.
+
+    Each record carries ``job_dir`` (its folder) and ``job`` (the tracked job it
+    belongs to: the folder without ``_rep-<r>``, named after its solver id)."""
 
     path: Path
     records: list           # [dict], sorted by job_dir
@@ -184,8 +231,78 @@ class Sweep:
     orphans: list           # job folders without a valid result.json
 
     @property
+    def groups(self) -> dict:
+        """tracked job -> its records (the repetitions), by repetition."""
+        out: dict[str, list] = {}
+        for r in self.records:
+            out.setdefault(r["job"], []).append(r)
+        return {j: sorted(rs, key=lambda r: (_rep(r) or 0, r["job_dir"])) for j, rs in out.items()}
+
+    @property
     def jobs(self) -> dict:
-        return {r["job_dir"]: r for r in self.records}
+        """tracked job -> the record its non-timing figures come from (the lowest
+        repetition, or the lowest failed one)."""
+        out = {}
+        for job, rs in self.groups.items():
+            failed = [r for r in rs if r.get("status") not in records.FINISHED]
+            out[job] = (failed or rs)[0]
+        return out
+
+
+def _rep(record: dict) -> int | None:
+    rep = record.get("rep")
+    return rep if isinstance(rep, int) and not isinstance(rep, bool) else None
+
+
+def _solver_choice(job_dir: Path) -> str | None:
+    """The ``solver=`` choice of a job, from Hydra's ``.hydra/overrides.yaml`` (None: none, unreadable)."""
+    import yaml
+
+    try:
+        overrides = yaml.safe_load((job_dir / ".hydra" / "overrides.yaml").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return None
+    if not isinstance(overrides, list):
+        return None
+    for o in overrides:
+        if isinstance(o, str) and o.startswith("solver="):
+            return o.split("=", 1)[1]
+    return None
+
+
+def job_name(sweep_dir: Path, record: dict, stand_in: bool = True) -> str:
+    """The tracked job of a record: its folder without ``_rep-<r>``; with ``stand_in``,
+    a ``solver-<choice>`` part naming a config whose results name (``solver.label``)
+    differs says ``solver-<label>`` instead."""
+    name = record["job_dir"]
+    rep = _rep(record)
+    if rep is not None and name.endswith(f"_rep-{rep}"):
+        name = name[:-len(f"_rep-{rep}")]
+    choice = _solver_choice(Path(sweep_dir) / record["job_dir"]) if stand_in else None
+    solver = record.get("solver")
+    if choice and isinstance(solver, str) and solver and choice != solver:
+        name = re.sub(rf"(^|_)solver-{re.escape(choice)}(?=_|$)", lambda m: f"{m.group(1)}solver-{solver}", name)
+    return name
+
+
+def _name_jobs(sweep_dir: Path, recs: list) -> list[str]:
+    """Warnings; sets ``job`` on every record. Two folders of one repetition that would
+    share a name (e.g. sqp and its stand-in in one sweep) keep their folder names."""
+    msgs = []
+    for r in recs:
+        r["job"] = job_name(sweep_dir, r)
+    seen: dict[tuple, list] = {}
+    for r in recs:
+        seen.setdefault((r["job"], _rep(r)), []).append(r)
+    for (job, _), rs in seen.items():
+        if len(rs) > 1:
+            msgs.append(f"{', '.join(r['job_dir'] for r in rs)} would all be tracked as {job}; "
+                        f"kept under their folder names")
+            for r in rs:
+                r["job"] = job_name(sweep_dir, r, stand_in=False)
+                if sum(1 for x in recs if (x["job"], _rep(x)) == (r["job"], _rep(r))) > 1:
+                    r["job"] = r["job_dir"]
+    return msgs
 
 
 def load_sweep(path) -> Sweep:
@@ -212,6 +329,7 @@ def load_sweep(path) -> Sweep:
                      and ((p / records.CONFIG_FILE).exists() or (p / records.RESULT_FILE).exists()))
     if not recs:
         raise TrackError(f"no valid result record in {path}" + (f" ({msgs[0]})" if msgs else ""))
+    msgs += _name_jobs(path, recs)
     return Sweep(path, recs, msgs, orphans)
 
 
@@ -222,7 +340,7 @@ def _number(v) -> float | None:
 
 
 def _config_key(sweep_dir: Path, record: dict) -> str | None:
-    """A hash of the job's config.yaml without its solver section (None: unreadable)."""
+    """A hash of the job's config.yaml without its solver section and repetition (None: unreadable)."""
     import yaml
 
     try:
@@ -232,6 +350,7 @@ def _config_key(sweep_dir: Path, record: dict) -> str | None:
     if not isinstance(cfg, dict):
         return None
     cfg.pop("solver", None)
+    cfg.pop("rep", None)
     return records.config_hash(cfg)
 
 
@@ -242,27 +361,90 @@ def _pair_key(sweep_dir: Path, record: dict) -> tuple:
 
 def references(sweep: Sweep) -> dict:
     """job -> the record of its reference (same-run IPOPT) job, for every non-reference
-    job that has exactly one."""
+    job that has exactly one (jobs: tracked jobs; their representative records)."""
+    jobs = sweep.jobs
     by_key: dict[tuple, list] = {}
     keys = {}
-    for r in sweep.records:
-        keys[r["job_dir"]] = k = _pair_key(sweep.path, r)
+    for job, r in jobs.items():
+        keys[job] = k = _pair_key(sweep.path, r)
         if r["solver"] == REFERENCE_SOLVER:
             by_key.setdefault(k, []).append(r)
     out = {}
-    for r in sweep.records:
-        refs = by_key.get(keys[r["job_dir"]], [])
+    for job, r in jobs.items():
+        refs = by_key.get(keys[job], [])
         if r["solver"] != REFERENCE_SOLVER and len(refs) == 1:
-            out[r["job_dir"]] = refs[0]
+            out[job] = refs[0]
     return out
 
 
+# --------------------------------------------------------------------------- per-step solve times
+
+
+def step_times(sweep_dir: Path, record: dict):
+    """The per-step solve times of one record's run (pandas Series indexed by step;
+    None when its steps.parquet is missing or unreadable)."""
+    import pandas as pd
+
+    try:
+        steps = pd.read_parquet(Path(sweep_dir) / record["job_dir"] / records.STEPS_FILE,
+                                columns=["step", "craft", "solve_time"])
+    except Exception:  # noqa: BLE001 - a missing or damaged file: fall back to the record's figures
+        return None
+    steps = steps[steps.craft == 0]
+    t = pd.to_numeric(steps.solve_time, errors="coerce").astype(float)
+    t.index = steps.step.astype(int).to_numpy()
+    t = t[~t.index.duplicated(keep="first")]
+    return t if len(t) else None
+
+
+def min_over_reps(series: list):
+    """Per step index, the minimum over the repetitions' solve times (NaN ignored)."""
+    import pandas as pd
+
+    return pd.concat(series, axis=1).min(axis=1, skipna=True).sort_index()
+
+
+def _group_times(sweep: Sweep, rs: list):
+    times = [step_times(sweep.path, r) for r in rs]
+    times = [t for t in times if t is not None]
+    return min_over_reps(times) if times else None
+
+
+def timing(sweep: Sweep, rs: list, refs: list) -> tuple[dict, list | None]:
+    """({figure: value}, per-step samples) of a tracked job (its records ``rs``) against its
+    IPOPT job (``refs``). From steps.parquet: per-step minima over the repetitions, then
+    median and max over steps; samples: per-step minimum over the IPOPT job's at the same
+    step. Without readable steps: the record figures' minimum over the repetitions, no samples."""
+    import numpy as np
+
+    now, base = _group_times(sweep, rs), _group_times(sweep, refs)
+    values = {}
+    if now is not None and base is not None:
+        n, b = now[np.isfinite(now)], base[np.isfinite(base)]
+        stats = {"solve_time_median_s": (n.median(), b.median()), "solve_time_max_s": (n.max(), b.max())}
+        for s in SPECS:
+            if s.kind == TIMING:
+                x, y = (_number(float(v)) if len(n) and len(b) else None for v in stats[s.source])
+                values[s.figure] = x / y if (x is not None and y) else None
+        both = now.index.intersection(base.index)
+        ratio = now[both] / base[both]
+        ok = np.isfinite(ratio.to_numpy()) & (now[both].to_numpy() > 0) & (base[both].to_numpy() > 0)
+        return values, [float(v) for v in ratio.to_numpy()[ok]] or None
+    for s in SPECS:
+        if s.kind == TIMING:
+            x = [v for v in (_number(r.get(s.source)) for r in rs) if v is not None]
+            y = [v for v in (_number(r.get(s.source)) for r in refs) if v is not None]
+            values[s.figure] = min(x) / min(y) if (x and y and min(y)) else None
+    return values, None
+
+
 def figures(sweep: Sweep) -> list[Figure]:
-    """The tracked figures of every record of ``sweep`` (None where they do not apply)."""
+    """The tracked figures of every tracked job of ``sweep`` (None where they do not apply)."""
     refs = references(sweep)
+    groups = sweep.groups
     out = []
-    for r in sweep.records:
-        job = r["job_dir"]
+    for job, r in sweep.jobs.items():
+        times, samples = None, None
         for s in SPECS:
             if s.kind != DETERMINISTIC and r.get("task") != "run":
                 continue                # task=size: no closed loop, only the NLP's figures
@@ -270,10 +452,14 @@ def figures(sweep: Sweep) -> list[Figure]:
                 if r["solver"] == REFERENCE_SOLVER:
                     continue
                 ref = refs.get(job)
-                now = _number(r.get(s.source))
-                base = _number(ref.get(s.source)) if ref is not None else None
-                value = now / base if (now is not None and base) else None
-            elif s.figure in r:
+                if ref is None:
+                    out.append(Figure(job, s.figure, None))
+                    continue
+                if times is None:
+                    times, samples = timing(sweep, groups[job], groups[ref["job"]])
+                out.append(Figure(job, s.figure, times.get(s.figure), samples))
+                continue
+            if s.figure in r:
                 value = r[s.figure]
                 if s.kind != DETERMINISTIC:
                     value = _number(value)
@@ -334,7 +520,7 @@ def _fmt(v) -> str:
 
 def latest(figs: list[Figure], sweep: Sweep, prov: dict) -> list[dict]:
     """The numeric figures in github-action-benchmark's customSmallerIsBetter format."""
-    jobs, refs = sweep.jobs, references(sweep)
+    jobs, refs, groups = sweep.jobs, references(sweep), sweep.groups
     out = []
     for f in figs:
         value = _number(f.value)
@@ -345,8 +531,10 @@ def latest(figs: list[Figure], sweep: Sweep, prov: dict) -> list[dict]:
                  f"status {r.get('status')}", f"solver {r.get('solver')}", f"scenario {r.get('scenario')}"]
         if s.kind == TIMING:
             ref = refs.get(f.job, {})
-            extra.append(f"{s.source} {_fmt(r.get(s.source))} s vs {REFERENCE_SOLVER} "
-                         f"{_fmt(ref.get(s.source))} s ({ref.get('job_dir')})")
+            n = len(groups.get(f.job, ()))
+            extra.append(f"{s.source.removesuffix('_s').replace('_', ' ')} of the per-step minimum over "
+                         f"{n} repetition{'s' if n != 1 else ''} vs {REFERENCE_SOLVER} ({ref.get('job')})"
+                         + (f"; {len(f.samples)} per-step samples" if f.samples else "; no per-step samples"))
         extra.append(f"git {str(prov['git_sha'] or 'unknown')[:12]}")
         extra.append(f"machine {prov['machine'].get('hostname')} ({prov['machine'].get('cpu_model')}, "
                      f"{prov['machine'].get('cpu_cores')} cores)")
@@ -470,10 +658,30 @@ def plot_history(history: list[dict], out_dir: Path) -> list[Path]:
 # --------------------------------------------------------------------------- baseline
 
 
-def _check_tol(where: str, tol) -> None:
-    if not isinstance(tol, dict) or set(tol) != {"abs", "rel"}:
-        raise TrackError(f"{where} must be {{abs, rel}}")
-    for k, v in tol.items():
+def _real(where: str, v, lo: float = 0.0, hi: float = math.inf, open_lo=False, open_hi=False) -> None:
+    if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+            or v < lo or v > hi or (open_lo and v == lo) or (open_hi and v == hi)):
+        raise TrackError(f"{where} must be a number in {'(' if open_lo else '['}{lo}, {hi}{')' if open_hi else ']'}")
+
+
+def _check_tol(where: str, tol, kind: str) -> None:
+    """A tolerance: {abs, rel} (any kind; timing: version 1's rule) or, for timing,
+    {factor, alpha, test}; either with an optional ``reason`` (text)."""
+    if not isinstance(tol, dict):
+        raise TrackError(f"{where} must be a mapping")
+    if "reason" in tol and not isinstance(tol["reason"], str):
+        raise TrackError(f"{where}.reason must be text")
+    keys = set(tol) - {"reason"}
+    if kind == TIMING and keys == {"factor", "alpha", "test"}:
+        _real(f"{where}.factor", tol["factor"], lo=1.0)
+        _real(f"{where}.alpha", tol["alpha"], lo=0.0, hi=1.0, open_lo=True, open_hi=True)
+        if tol["test"] not in TESTS:
+            raise TrackError(f"{where}.test {tol['test']!r} is not one of {', '.join(TESTS)}")
+        return
+    if keys != {"abs", "rel"}:
+        raise TrackError(f"{where} must be {{abs, rel}}" + (" or {factor, alpha, test}" if kind == TIMING else ""))
+    for k in ("abs", "rel"):
+        v = tol[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
             raise TrackError(f"{where}.{k} must be a non-negative number")
 
@@ -484,18 +692,18 @@ def check_baseline(data) -> dict:
         raise TrackError("not a JSON object")
     if data.get("format") != BASELINE_FORMAT:
         raise TrackError(f"format {data.get('format')!r}, expected {BASELINE_FORMAT!r}")
-    if data.get("version") != BASELINE_VERSION:
-        raise TrackError(f"version {data.get('version')!r}, expected {BASELINE_VERSION}")
+    if data.get("version") not in BASELINE_VERSIONS:
+        raise TrackError(f"version {data.get('version')!r}, expected one of {', '.join(map(str, BASELINE_VERSIONS))}")
     tols = data.get("tolerances")
     if not isinstance(tols, dict):
         raise TrackError("tolerances must be a mapping")
     for kind in (ACCURACY, ITERATIONS, TIMING):
-        _check_tol(f"tolerances.{kind}", tols.get(kind))
+        _check_tol(f"tolerances.{kind}", tols.get(kind), kind)
     per = tols.get("figures", {})
     if not isinstance(per, dict):
-        raise TrackError("tolerances.figures must be a mapping {figure: {abs, rel}}")
+        raise TrackError("tolerances.figures must be a mapping {figure: tolerance}")
     for k, v in per.items():
-        _check_tol(f"tolerances.figures.{k}", v)
+        _check_tol(f"tolerances.figures.{k}", v, SPEC[k].kind if k in SPEC else ACCURACY)
     figs = data.get("figures")
     if not isinstance(figs, dict) or not figs:
         raise TrackError("figures must be a non-empty mapping {name: {job, figure, value}}")
@@ -506,6 +714,13 @@ def check_baseline(data) -> dict:
         v = f["value"]
         if SPEC[f["figure"]].kind != DETERMINISTIC and v is not None and _number(v) is None:
             raise TrackError(f"figure {name!r}: value {v!r} is not a number")
+    samples = data.get("samples", {})
+    if not isinstance(samples, dict):
+        raise TrackError("samples must be a mapping {job: [per-step samples]}")
+    for job, xs in samples.items():
+        if (not isinstance(xs, list) or not xs
+                or any(_number(x) is None or x <= 0 for x in xs)):
+            raise TrackError(f"samples of {job!r} must be a non-empty list of positive numbers")
     return data
 
 
@@ -529,29 +744,70 @@ def load_baseline(path) -> dict:
         raise TrackError(f"baseline {path} is corrupt: {exc}; regenerate it with --update-baseline") from None
 
 
+def store_samples(xs: list) -> list:
+    """Per-step samples as a baseline keeps them: at most MAX_SAMPLES evenly spaced
+    order statistics, SAMPLE_DIGITS significant digits."""
+    import numpy as np
+
+    xs = np.sort(np.asarray(xs, dtype=float))
+    if len(xs) > MAX_SAMPLES:
+        xs = xs[np.round(np.linspace(0, len(xs) - 1, MAX_SAMPLES)).astype(int)]
+    return [float(f"{x:.{SAMPLE_DIGITS}g}") for x in xs]
+
+
+def upgrade_tolerances(tols: dict) -> tuple[dict, bool]:
+    """(tolerances, changed): version-1 timing tolerances ({abs, rel}) replaced by the
+    defaults ({factor, alpha, test}); everything else kept."""
+    out = json.loads(json.dumps(tols))
+    changed = False
+    if "factor" not in out.get(TIMING, {}):
+        out[TIMING], changed = DEFAULT_TOLERANCES[TIMING], True
+    per = out.setdefault("figures", {})
+    for name, tol in list(per.items()):
+        if name in SPEC and SPEC[name].kind == TIMING and "factor" not in tol:
+            per[name], changed = DEFAULT_TOLERANCES["figures"].get(name, DEFAULT_TOLERANCES[TIMING]), True
+    for name, tol in DEFAULT_TOLERANCES["figures"].items():
+        if SPEC[name].kind == TIMING and name not in per and changed:
+            per[name] = tol
+    return out, changed
+
+
 def make_baseline(figs: list[Figure], sweep: Sweep, prov: dict, tolerances: dict) -> dict:
+    samples = {}
+    for f in figs:
+        if f.spec.kind == TIMING and f.samples:
+            samples[f.job] = store_samples(f.samples)
     return {
         "format": BASELINE_FORMAT,
         "version": BASELINE_VERSION,
         "note": ("figures of one sweep, compared by python -m bench.track; regenerate with "
                  "python -m bench.track SWEEP_DIR --baseline THIS_FILE --update-baseline "
                  "(tolerances are kept). Limits: smaller is better: base + abs + rel*|base|; "
-                 "larger is better: base - abs - rel*|base|; deterministic: equal."),
+                 "larger is better: base - abs - rel*|base|; deterministic: equal; timing: a "
+                 "regression when now > factor*base AND the one-sided Mann-Whitney U test of the "
+                 "job's per-step samples (per-step min solve time over repetitions / the same "
+                 "for the same-run ipopt job) now against `samples` here gives p < alpha."),
         "created_at": _now(),
         "git_sha": prov["git_sha"],
         "git_dirty": prov["git_dirty"],
         "date": prov["date"],
         "machine": prov["machine"],
         "sweep": prov["sweep"],
+        "repetitions": {j: len(rs) for j, rs in sorted(sweep.groups.items())},
         "tolerances": tolerances,
         "figures": {f.name: {"job": f.job, "figure": f.figure, "kind": f.spec.kind, "unit": f.spec.unit,
                              "better": f.spec.better, "value": f.value} for f in figs},
+        "samples": samples,
     }
 
 
 def write_baseline(path: Path, data: dict) -> Path:
     check_baseline(data)
-    return records.atomic_write_text(Path(path), json.dumps(data, indent=1, sort_keys=True, allow_nan=False) + "\n")
+    text = json.dumps(data, indent=1, sort_keys=True, allow_nan=False)
+    # one line per list of samples (not one line per number)
+    text = re.sub(r"\[\s*([-+0-9.eE,\s]+?)\s*\]", lambda m: "[" + ", ".join(m.group(1).split()).replace(",,", ",") + "]",
+                  text)
+    return records.atomic_write_text(Path(path), text + "\n")
 
 
 def tolerance(baseline: dict, figure: str) -> dict:
@@ -560,6 +816,15 @@ def tolerance(baseline: dict, figure: str) -> dict:
 
 
 # --------------------------------------------------------------------------- comparison
+
+
+def significance(now: list, base: list, test: str = "mannwhitneyu") -> float:
+    """One-sided p-value that the samples ``now`` are larger than ``base``."""
+    from scipy.stats import mannwhitneyu
+
+    if test not in TESTS:
+        raise TrackError(f"unknown test {test!r}")
+    return float(mannwhitneyu(now, base, alternative="greater").pvalue)
 
 
 @dataclass
@@ -577,6 +842,29 @@ class Comparison:
     compared: int
     new: list               # names not in the baseline
     skipped: int            # figures of missing jobs (their status row says it)
+    not_significant: list = field(default_factory=list)   # [Row] timing past its factor, test not significant
+
+
+def _timing_row(name: str, b: dict, f, base, value, tol: dict, baseline: dict, res: Comparison) -> None:
+    """Compare one timing figure with a {factor, alpha, test} tolerance."""
+    factor, alpha = tol["factor"], tol["alpha"]
+    limit = factor * base
+    text = f"<= {_fmt(limit)} ({_fmt(float(factor))}x) or p >= {_fmt(float(alpha))}"
+    if value is None:
+        res.regressions.append(Row(name, base, value, text))
+        return
+    if value <= limit:
+        if value < base / factor:
+            res.improvements.append(Row(name, base, value, f">= {_fmt(base / factor)} (1/{_fmt(float(factor))}x)"))
+        return
+    now_s, base_s = (f.samples if f is not None else None), baseline.get("samples", {}).get(b["job"])
+    if not now_s or not base_s:
+        res.regressions.append(Row(name, base, value, f"<= {_fmt(limit)} ({_fmt(float(factor))}x; "
+                                                      f"no per-step samples: factor only)"))
+        return
+    p = significance(now_s, base_s, tol["test"])
+    text = f"{text}: {tol['test']} p {p:.2g}"
+    (res.regressions if p < alpha else res.not_significant).append(Row(name, base, value, text))
 
 
 def compare(figs: list[Figure], baseline: dict, kinds=KINDS) -> Comparison:
@@ -607,6 +895,9 @@ def compare(figs: list[Figure], baseline: dict, kinds=KINDS) -> Comparison:
                 res.new.append(name)
             continue
         tol = tolerance(baseline, spec.figure)
+        if "factor" in tol:
+            _timing_row(name, b, f, base, value, tol, baseline, res)
+            continue
         margin = tol["abs"] + tol["rel"] * abs(base)
         if spec.better == "smaller":
             limit, text = base + margin, f"<= {_fmt(base + margin)}"
@@ -621,6 +912,7 @@ def compare(figs: list[Figure], baseline: dict, kinds=KINDS) -> Comparison:
         elif better:
             res.improvements.append(Row(name, base, value, text))
     return res
+
 
 
 def _same(a, b) -> bool:
@@ -695,7 +987,8 @@ def _main(args) -> int:
         baseline = load_baseline(args.baseline)
     except TrackError as exc:
         baseline_error = exc
-    figs = figures(sweep) + missing_figures(sweep, baseline)
+    own = figures(sweep)
+    figs = own + missing_figures(sweep, baseline)
     for job in sweep.orphans:
         _warn(f"{sweep.path / job}: no valid {records.RESULT_FILE} (the job did not finish?)")
     prov = provenance(sweep)
@@ -715,16 +1008,25 @@ def _main(args) -> int:
         tols = baseline["tolerances"] if baseline is not None else DEFAULT_TOLERANCES
         if baseline_error is not None and Path(args.baseline).exists():
             _warn(f"{baseline_error}; writing a new one with the default tolerances")
-        write_baseline(args.baseline, make_baseline(figures(sweep), sweep, prov, tols))
+        tols, upgraded = upgrade_tolerances(tols)
+        if upgraded:
+            _warn("the old baseline's timing tolerances were abs + rel (version 1): "
+                  "replaced by the defaults (factor and Mann-Whitney U test)")
+        data = make_baseline(own, sweep, prov, tols)
+        write_baseline(args.baseline, data)
         bad = sorted(f"{r['job_dir']} ({r['status']})" for r in sweep.records if r["status"] not in records.FINISHED)
         print(f"bench.track: baseline {args.baseline} written from {sweep.path} "
-              f"({len(sweep.records)} jobs, git {str(prov['git_sha'])[:12]})")
+              f"({len(sweep.jobs)} jobs, {len(sweep.records)} records, per-step samples of "
+              f"{len(data['samples'])} timed jobs, git {str(prov['git_sha'])[:12]})")
         if bad:
             _warn(f"the baseline records jobs that failed: {', '.join(bad)}")
         return 0
 
     if baseline_error is not None:
         raise baseline_error
+    if TIMING in args.only and not baseline.get("samples"):
+        _warn(f"baseline {args.baseline} holds no per-step samples (version {baseline.get('version')}): "
+              "timing figures are compared on their tolerance alone (regenerate it with --update-baseline)")
     res = compare(figs, baseline, args.only)
     where = (f"baseline {args.baseline} (git {str(baseline.get('git_sha'))[:12]}, {baseline.get('date')}); "
              f"compared: {', '.join(args.only)}")
@@ -734,6 +1036,9 @@ def _main(args) -> int:
     if res.improvements:
         print(f"bench.track: {len(res.improvements)} figures better than the baseline beyond tolerance "
               f"(regenerate it with --update-baseline if this is intended):\n" + table(res.improvements))
+    if res.not_significant:
+        print(f"bench.track: {len(res.not_significant)} timing figures past their factor but not significantly "
+              f"slower per step (noise, not counted):\n" + table(res.not_significant))
     if res.regressions:
         print(f"bench.track: {len(res.regressions)} regressions against {where}:\n" + table(res.regressions))
         return 1

@@ -25,7 +25,8 @@ retry_failed: false # on resume, run again the jobs whose record says failed
 log_rerun: true     # write run.rrd in each job folder
 seed: 0             # seeds Python's and NumPy's global generators before each job
 study: null         # set by bench for the jobs of an experiment (+experiment=NAME)
-experiment: null    # an experiment preset sets {name, description, studies}
+experiment: null    # an experiment preset sets {name, description, studies, repeat}
+rep: null           # set by bench for the repetitions of an experiment with repeat > 1
 
 hydra:
   mode: MULTIRUN

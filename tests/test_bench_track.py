@@ -13,6 +13,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 import yaml
 
@@ -219,7 +221,8 @@ def test_timing_is_a_same_run_ratio_against_ipopt(baselined, perf, tmp_path, cap
     assert run(slow, perf, "--no-timing") == 0
     assert run(slow, perf, "--only", "timing") == 1
     out = capsys.readouterr().out
-    assert "scenario-nominal_solver-sqp/solve_time_median_ratio" in out and "<= 0.975" in out   # 0.5 + 0.1 + 0.75 * 0.5
+    row = next(line for line in out.splitlines() if "scenario-nominal_solver-sqp/solve_time_median_ratio" in line)
+    assert "<= 0.625 (1.25x; no per-step samples: factor only)" in row          # 1.25 x 0.5: no steps.parquet here
 
 
 def test_jobs_pair_with_the_ipopt_job_of_the_same_config(tmp_path):
@@ -410,6 +413,29 @@ def test_the_experiments_plan_the_tracked_studies(tmp_path):
     assert {p["formation.size"] for p in scaling} == {"4", "9"} and {p["solver"] for p in scaling} == solvers
     assert {dict(j.pairs).get("solver") for j in smoke.jobs} >= {"ipopt", "sqp"}
     assert not (tmp_path / "n").exists()
+    # timing jobs are repeated, interleaved: repetition 1 of every job, then 2, then 3
+    assert len(nightly.jobs) == 3 * 18 and all("rep" not in dict(j.pairs) for j in smoke.jobs)
+    reps = [int(p["rep"]) for p in pairs]
+    assert reps == sorted(reps) and reps.count(1) == reps.count(2) == reps.count(3) == 18
+    assert all(j.name.endswith(f"_rep-{r}") for j, r in zip(nightly.jobs, reps))
+    strip = [[(k, v) for k, v in j.pairs if k != "rep"] for j in nightly.jobs]
+    assert strip[:18] == strip[18:36] == strip[36:]
+    assert [j.name.removesuffix("_rep-1") for j in nightly.jobs[:18]] == \
+        [j.name.removesuffix("_rep-2") for j in nightly.jobs[18:36]]
+
+
+def test_a_bad_repeat_count_is_refused():
+    from bench import app
+    from hoverform.errors import ConfigError
+
+    assert app._repeat(None) == 1 and app._repeat(3) == 3
+    for bad in (0, -1, 1.5, "3", True):
+        with pytest.raises(ConfigError) as exc:
+            app._repeat(bad)
+        assert exc.value.field == "experiment.repeat"
+    with pytest.raises(ConfigError) as exc:
+        app.check_bench({"task": "run", "rep": 0})
+    assert exc.value.field == "rep"
 
 
 def test_the_workflows_run_the_documented_commands():
@@ -458,3 +484,203 @@ def test_real_records_carry_every_tracked_figure(tmp_path, capsys):
     perf = tmp_path / "perf"
     assert run(sweep, perf, "--update-baseline") == 0
     assert run(sweep, perf) == 0
+
+
+# --------------------------------------------------------------------------- repetitions, per-step samples, the test
+
+
+def write_steps(job_dir: Path, times) -> None:
+    """steps.parquet with the per-step solve times ``times`` on craft 0 (members: a value
+    that must never be read)."""
+    times = np.asarray(times, float)
+    n = len(times)
+    steps = pd.DataFrame({"step": np.repeat(np.arange(n), 2), "craft": np.tile([0, 1], n),
+                          "solve_time": np.repeat(times, 2)})
+    steps.loc[steps.craft == 1, "solve_time"] = 99.0
+    records.write_steps(job_dir, steps)
+
+
+def rep_sweep(path: Path, times: dict, status: dict | None = None, folder: dict | None = None) -> Path:
+    """A sweep of repeated jobs: ``times`` {solver: [per-step times of rep 1, of rep 2, ...]}."""
+    for solver, reps in times.items():
+        for r, t in enumerate(reps, 1):
+            name = f"scenario-nominal_solver-{(folder or {}).get(solver, solver)}_rep-{r}"
+            d = path / name
+            d.mkdir(parents=True)
+            rec = record(name, solver=solver, rep=r, solve_time_median_s=float(np.median(t)),
+                         solve_time_max_s=float(np.max(t)), n_steps=len(t))
+            rec.update((status or {}).get((solver, r), {}))
+            records.write_config(d, yaml.safe_dump({"scenario": {"name": "nominal"}, "rep": r,
+                                                    "solver": {"name": solver}, "task": "run"}))
+            write_steps(d, t)
+            records.write_result(d, rec)
+    return path
+
+
+def _noisy(t, r, n_reps=3, k=3.0):
+    """Repetition ``r`` of ``t``: a burst of load (x ``k``) on its own share of the steps."""
+    x = np.array(t, float)
+    share = len(x) // n_reps
+    x[r * share:(r + 1) * share] *= k
+    return x
+
+
+RNG = np.random.default_rng(7)
+IPOPT_T = 0.020 + 0.010 * RNG.random(120)
+SQP_T = 0.012 + 0.012 * RNG.random(120)
+
+
+def test_min_over_reps_is_per_step_and_ignores_gaps():
+    a = pd.Series([3.0, 1.0, 2.0], index=[0, 1, 2])
+    b = pd.Series([1.0, 5.0, np.nan, 0.5], index=[0, 1, 2, 3])
+    assert track.min_over_reps([a, b]).tolist() == [1.0, 1.0, 2.0, 0.5]
+
+
+def test_repetitions_are_one_job_timed_by_the_per_step_minimum(tmp_path):
+    sweep = rep_sweep(tmp_path / "s", {"ipopt": [_noisy(IPOPT_T, r) for r in range(3)],
+                                       "sqp": [_noisy(SQP_T, (r + 1) % 3) for r in range(3)]})
+    tracked = track.load_sweep(sweep)
+    assert set(tracked.groups) == {"scenario-nominal_solver-ipopt", "scenario-nominal_solver-sqp"}
+    figs = {f.name: f for f in track.figures(tracked)}
+    med, mx = figs["scenario-nominal_solver-sqp/solve_time_median_ratio"], figs["scenario-nominal_solver-sqp/solve_time_max_ratio"]
+    # every step is clean in two repetitions out of three: the minimum removes the bursts
+    assert med.value == pytest.approx(np.median(SQP_T) / np.median(IPOPT_T))
+    assert mx.value == pytest.approx(SQP_T.max() / IPOPT_T.max())
+    assert med.samples == pytest.approx(list(SQP_T / IPOPT_T)) and med.samples is mx.samples
+    # the other figures: from the lowest repetition, a failed one wins
+    failed = rep_sweep(tmp_path / "f", {"ipopt": [IPOPT_T] * 3, "sqp": [SQP_T] * 3},
+                       status={("sqp", 2): dict(status="failed", error="RuntimeError: x")})
+    figs = {f.name: f.value for f in track.figures(track.load_sweep(failed))}
+    assert figs["scenario-nominal_solver-sqp/status"] == "failed" and figs["scenario-nominal_solver-ipopt/status"] == "ok"
+
+
+def test_mann_whitney_flags_a_shift_and_not_noise():
+    rng = np.random.default_rng(3)
+    base = rng.lognormal(0.0, 0.3, 200)
+    noise = rng.lognormal(0.0, 0.05, 200)
+    assert track.significance(list(1.5 * base * noise), list(base)) < 1e-6        # 1.5x: flagged
+    assert track.significance(list(base * noise), list(base)) > 0.05               # same, with noise: not
+    again = rng.lognormal(0.0, 0.3, 200)                                           # a fresh draw of the same
+    assert track.significance(list(again), list(base)) > 0.01
+    assert track.significance(list(base / 1.5), list(base)) > 0.99                 # one-sided: faster never
+    with pytest.raises(track.TrackError):
+        track.significance([1.0], [1.0], "ttest")
+
+
+@pytest.fixture
+def rep_baselined(tmp_path, perf, capsys):
+    sweep = rep_sweep(tmp_path / "base", {"ipopt": [_noisy(IPOPT_T, r) for r in range(3)],
+                                          "sqp": [_noisy(SQP_T, r) for r in range(3)]})
+    assert run(sweep, perf, "--update-baseline") == 0
+    capsys.readouterr()
+    return sweep
+
+
+def test_a_timing_regression_needs_the_factor_and_the_test(rep_baselined, perf, tmp_path, capsys):
+    rng = np.random.default_rng(11)
+
+    def now(name, sqp, ipopt=IPOPT_T):
+        return rep_sweep(tmp_path / name, {"ipopt": [_noisy(ipopt * rng.lognormal(0, 0.03, 120), r) for r in range(3)],
+                                           "sqp": [_noisy(sqp * rng.lognormal(0, 0.03, 120), r) for r in range(3)]})
+
+    assert run(now("same", SQP_T), perf) == 0                      # unchanged, with noise and bursts
+    assert "no regression" in capsys.readouterr().out
+    assert run(now("machine", 2 * SQP_T, 2 * IPOPT_T), perf) == 0  # a machine twice as slow
+    capsys.readouterr()
+    assert run(now("bit", 1.15 * SQP_T), perf) == 0               # significant, but under the factor
+    capsys.readouterr()
+
+    assert run(now("slow", 1.5 * SQP_T), perf) == 1                # sqp 1.5x slower: both
+    out = capsys.readouterr().out
+    row = next(line for line in out.splitlines() if "scenario-nominal_solver-sqp/solve_time_median_ratio" in line)
+    assert "(1.25x) or p >= 0.01: mannwhitneyu p" in row and "1 regressions" in out
+
+    spike = SQP_T.copy()
+    spike[60] *= 20                                                # one step slow in every repetition
+    sweep = rep_sweep(tmp_path / "spike", {"ipopt": [IPOPT_T] * 3, "sqp": [spike] * 3})
+    figs = {f.name: f.value for f in track.figures(track.load_sweep(sweep))}
+    base = json.loads((perf / "baseline.json").read_text())["figures"]
+    assert figs["scenario-nominal_solver-sqp/solve_time_max_ratio"] > \
+        2 * base["scenario-nominal_solver-sqp/solve_time_max_ratio"]["value"]
+    assert run(sweep, perf) == 0                                   # past its factor, not significant
+    out = capsys.readouterr().out
+    assert "not significantly slower per step" in out and "scenario-nominal_solver-sqp/solve_time_max_ratio" in out
+
+
+def test_the_baseline_stores_samples_and_the_tolerances_with_their_reasons(rep_baselined, perf, tmp_path, capsys):
+    data = json.loads((perf / "baseline.json").read_text())
+    assert data["version"] == track.BASELINE_VERSION == 2
+    assert data["tolerances"] == track.DEFAULT_TOLERANCES
+    timing = data["tolerances"]["timing"]
+    assert set(timing) == {"factor", "alpha", "test", "reason"} and timing["test"] == "mannwhitneyu"
+    assert data["tolerances"]["figures"]["solve_time_max_ratio"]["factor"] == 2.0
+    assert all(t["reason"] for t in data["tolerances"]["figures"].values())
+    assert all(s.tolerance["reason"] for s in track.SPECS if s.tolerance)
+    assert list(data["samples"]) == ["scenario-nominal_solver-sqp"] and data["repetitions"]["scenario-nominal_solver-sqp"] == 3
+    stored = data["samples"]["scenario-nominal_solver-sqp"]
+    assert stored == sorted(stored) and stored == pytest.approx(sorted(SQP_T / IPOPT_T), rel=1e-3)
+    assert all(float(f"{x:.4g}") == x for x in stored)
+    text = (perf / "baseline.json").read_text()
+    assert any(line.count(",") == 119 for line in text.splitlines())              # a list per line, not a number
+
+    # tolerances edited in the file are kept by --update-baseline; a bad test is refused
+    data["tolerances"]["timing"].update(factor=1.4, reason="mine")
+    (perf / "baseline.json").write_text(json.dumps(data))
+    assert run(rep_baselined, perf, "--update-baseline") == 0
+    assert json.loads((perf / "baseline.json").read_text())["tolerances"]["timing"]["factor"] == 1.4
+    data["tolerances"]["timing"]["test"] = "ttest"
+    (perf / "baseline.json").write_text(json.dumps(data))
+    capsys.readouterr()
+    assert run(rep_baselined, perf) == 2
+    assert "tolerances.timing.test 'ttest'" in capsys.readouterr().err
+
+
+def test_stored_samples_are_capped_order_statistics():
+    xs = list(np.random.default_rng(5).lognormal(0, 1, 1000))
+    kept = track.store_samples(xs)
+    assert len(kept) == track.MAX_SAMPLES and kept == sorted(kept)
+    assert kept[0] == pytest.approx(min(xs), rel=1e-3) and kept[-1] == pytest.approx(max(xs), rel=1e-3)
+    assert np.median(kept) == pytest.approx(np.median(xs), rel=0.01)
+    assert track.store_samples([0.123456, 2.0]) == [0.1235, 2.0]
+
+
+def test_a_version_1_baseline_still_loads_and_is_upgraded(sweep, perf, tmp_path, capsys):
+    old = json.loads((ROOT / "results" / "perf" / "baseline_ci.json").read_text())
+    assert old["version"] == 1 and "samples" not in old
+    track.check_baseline(old)
+    assert run(sweep, perf, "--update-baseline") == 0
+    data = json.loads((perf / "baseline.json").read_text())
+    data.update(version=1, tolerances={**data["tolerances"], "timing": {"abs": 0.1, "rel": 0.75}})
+    data.pop("samples")
+    (perf / "baseline.json").write_text(json.dumps(data))
+    capsys.readouterr()
+    assert run(sweep, perf) == 0
+    assert "no per-step samples (version 1)" in capsys.readouterr().err
+    slow = write_sweep(tmp_path / "slow")
+    edit(slow, "scenario-nominal_solver-sqp", solve_time_median_s=0.030)
+    assert run(slow, perf, "--only", "timing") == 1
+    assert "<= 0.975" in capsys.readouterr().out                      # version 1's rule: 0.5 + 0.1 + 0.75 * 0.5
+    assert run(sweep, perf, "--update-baseline") == 0
+    assert "version 1" in capsys.readouterr().err
+    data = json.loads((perf / "baseline.json").read_text())
+    assert data["version"] == 2 and data["tolerances"]["timing"] == track.DEFAULT_TOLERANCES["timing"]
+
+
+def test_a_stand_in_solver_is_tracked_under_the_name_it_stands_in_for(tmp_path, capsys):
+    sweep = rep_sweep(tmp_path / "s", {"ipopt": [IPOPT_T] * 2, "sqp": [SQP_T * 1.5] * 2},
+                      folder={"sqp": "fault_slowdown"})
+    for r in (1, 2):
+        hydra = sweep / f"scenario-nominal_solver-fault_slowdown_rep-{r}" / ".hydra"
+        hydra.mkdir()
+        (hydra / "overrides.yaml").write_text(yaml.safe_dump(["scenario=nominal", "solver=fault_slowdown", f"rep={r}"]))
+    tracked = track.load_sweep(sweep)
+    assert set(tracked.groups) == {"scenario-nominal_solver-ipopt", "scenario-nominal_solver-sqp"}
+    figs = {f.name: f.value for f in track.figures(tracked)}
+    assert figs["scenario-nominal_solver-sqp/solve_time_median_ratio"] == pytest.approx(
+        1.5 * np.median(SQP_T) / np.median(IPOPT_T))
+    # beside the real sqp, the stand-in keeps its folder's name
+    rep_sweep(sweep, {"sqp": [SQP_T] * 2})
+    tracked = track.load_sweep(sweep)
+    assert set(tracked.groups) == {"scenario-nominal_solver-ipopt", "scenario-nominal_solver-sqp",
+                                   "scenario-nominal_solver-fault_slowdown"}
+    assert any("would all be tracked as scenario-nominal_solver-sqp" in w for w in tracked.warnings)

@@ -94,6 +94,83 @@ def test_a_nan_mode_read_as_a_float_means_nan():
     assert make(SolverConfig(name="fault", options={"mode": float("nan")})).mode == "nan"
 
 
+class _Clock:
+    """A fake perf_counter that only sleep() advances."""
+
+    def __init__(self):
+        self.now, self.slept = 100.0, []
+
+    def perf_counter(self):
+        return self.now
+
+    def sleep(self, dt):
+        self.slept.append(dt)
+        self.now += dt
+
+
+class _Inner:
+    """A stand-in inner solver that reports a fixed solve time."""
+
+    def __init__(self, solve_time):
+        self.solve_time, self.calls = solve_time, 0
+
+    def build(self, nlp):
+        pass
+
+    def solve(self, p, x0, lam_x0=None, lam_g0=None):
+        from hoverform.solvers.base import SolveResult
+
+        self.calls += 1
+        return SolveResult(x=np.asarray(x0, float) + 1, f=2.0, success=True, status="Solve_Succeeded",
+                           iterations=7, solve_time=self.solve_time)
+
+
+@pytest.mark.parametrize("factor,inner_time", [(1.5, 0.020), (2.0, 0.004), (1.0, 0.010)])
+def test_slowdown_sleeps_factor_minus_one_times_the_inner_solve(monkeypatch, factor, inner_time):
+    from hoverform.solvers import fault
+
+    clock = _Clock()
+    monkeypatch.setattr(fault.time, "perf_counter", clock.perf_counter)
+    monkeypatch.setattr(fault.time, "sleep", clock.sleep)
+    solver = make(SolverConfig(name="fault", label="sqp", options={"mode": "slowdown", "factor": factor}))
+    solver.inner = _Inner(inner_time)
+    assert solver.cfg.id == "sqp" and solver.rate == 1.0          # stands in for sqp; every step by default
+    results = [solver.solve(np.array([k]), np.zeros(2)) for k in range(4)]
+    assert solver.inner.calls == 4 and [k for k, _ in solver.injected] == [0, 1, 2, 3]
+    assert sum(clock.slept) == pytest.approx(4 * (factor - 1) * inner_time)
+    for k, r in enumerate(results):
+        assert r.solve_time == pytest.approx(factor * inner_time)      # the reported time includes the sleep
+        assert r.success and r.iterations == 7 and np.array_equal(r.x, [1.0, 1.0]) and r.f == 2.0
+        assert r.status == f"injected slowdown at step {k} (Solve_Succeeded)"
+
+
+def test_slowdown_options_are_checked_and_unknown_ones_refused():
+    assert make(SolverConfig(name="fault", options={"mode": "slowdown"})).factor == 1.5
+    assert make(SolverConfig(name="fault", options={"mode": "slowdown", "rate": 0.0})).rate == 0.0
+    assert make(SolverConfig(name="fault", options={"mode": "fail", "rate": None})).rate == 0.0
+    assert schedule(5, (), None, 0, "slowdown") == [0, 1, 2, 3, 4] and schedule(5, (), None) == []
+    for opts, field in [({"mode": "slowdown", "factor": 0.5}, "solver.options.factor"),
+                        ({"mode": "slowdown", "factor": "fast"}, "solver.options.factor"),
+                        ({"mode": "slowdown", "slowness": 2}, "solver.options.slowness"),
+                        ({"mode": "slower"}, "solver.options.mode")]:
+        with pytest.raises(hoverform.ConfigError) as exc:
+            make(SolverConfig(name="fault", options=opts))
+        assert exc.value.field == field
+
+
+def test_the_slowdown_config_stands_in_for_sqp():
+    container = _composed("solver=fault_slowdown")
+    sqp = _composed("solver=sqp")["solver"]
+    cfg, _ = app.translate(container)
+    assert cfg.solver.id == "sqp" and cfg.solver.options["mode"] == "slowdown"
+    assert cfg.solver.options["factor"] == 1.5 and cfg.solver.options["inner"] == "sqp"
+    assert cfg.solver.options["inner_options"] == sqp["options"]               # only the sleep differs
+    assert {k: v for k, v in container["solver"].items() if k not in ("name", "label", "options")} == \
+        {k: v for k, v in sqp.items() if k not in ("name", "label", "options")}
+    solver = make(cfg.solver)
+    assert isinstance(solver.inner, Sqp) and solver.rate == 1.0
+
+
 def test_injected_failures_fall_back_and_are_counted_and_logged(tmp_path):
     result, vc, rrd = run_faulty(tmp_path, options={"fail_at": [5, 9]})
     s = result.summary

@@ -12,8 +12,16 @@
 # ~1.2 s per ipopt solve, i.e. minutes per run; too long for a nightly).
 # Job folders (and so tracked figure names) are study-<study>_<key>-<value>_...:
 # renaming a study or a key renames its figures (regenerate the baseline).
+# Timing: every job runs `repeat` times, interleaved (repetition 1 of every job, then
+# repetition 2, ...: a burst of load on the machine hits every solver alike);
+# bench.track takes, per step, the minimum solve time over the repetitions, and
+# only then the median and max over the steps (folders end in _rep-<r>; the
+# tracked figure names do not). ~1 min per repetition on 2 cores.
+# The regression injector, sqp slowed 1.5x (bench.track must flag solver-sqp):
+#   python -m bench +experiment=nightly solver=ipopt,fault_slowdown,rti_daqp hydra.sweep.dir=/tmp/slow
 experiment:
   name: nightly
+  repeat: 3
   description: thesis scenarios x default solvers, and grid formations of 4 and 9 members (bench.track)
   studies:
     cases:

@@ -11,6 +11,12 @@ solves it picks it injects one kind of fault:
 - ``slow``: the inner solver runs, then the call sleeps until 1.5 x
   ``solver.time_cap`` has passed (the reported solve time includes the sleep),
   so the controller's time cap rejects it.
+- ``slowdown``: the regression injector. The inner solver runs, then the call
+  sleeps ``(factor - 1)`` x the inner solve time, so the reported solve time is
+  ``factor`` x the inner one; the result is the inner one (success kept). With
+  ``solver.label`` set to the wrapped solver's name (``label: sqp``) the job
+  stands in for it in the results, and bench.track names its figures after it
+  (``conf/solver/fault_slowdown.yaml``: sqp slowed 1.5x).
 
 Options (``solver.options``; every other key is a ConfigError):
 
@@ -19,10 +25,14 @@ Options (``solver.options``; every other key is a ConfigError):
   ``solver.options``. ``max_iter``, ``tol``, ``max_failures`` and ``time_cap``
   are passed on unchanged.
 - ``fail_at`` (list of int >= 0): steps that always get a fault.
-- ``rate`` (0..1, default 0): probability of a fault on every other step,
-  drawn from ``numpy.random.default_rng(seed)``, one draw per step.
-- ``seed`` (int >= 0, default 0), ``mode`` (``fail``, ``nan``, ``slow``; a
-  float NaN, which is what YAML and Hydra make of a bare ``nan``, means ``nan``).
+- ``rate`` (0..1; default, or null: 0, and 1 for mode ``slowdown``, which so
+  slows every step): probability of a fault on every other step, drawn from
+  ``numpy.random.default_rng(seed)``, one draw per step.
+- ``seed`` (int >= 0, default 0), ``mode`` (``fail``, ``nan``, ``slow``,
+  ``slowdown``; a float NaN, which is what YAML and Hydra make of a bare
+  ``nan``, means ``nan``).
+- ``factor`` (real >= 1, default 1.5): mode ``slowdown``'s factor on the solve
+  time (ignored by the other modes).
 
 Steps are counted from 0 over the run, by the solve calls: consecutive calls
 with the same parameters are one step (a re-solve, such as the plan the run
@@ -48,13 +58,17 @@ from ..config import SolverConfig, check_choice, check_int, check_real
 from ..errors import ConfigError
 from .base import NLP, SolveResult, Solver
 
-MODES = ("fail", "nan", "slow")
-OPTIONS = ("inner", "inner_options", "fail_at", "rate", "seed", "mode")
+MODES = ("fail", "nan", "slow", "slowdown")
+OPTIONS = ("inner", "inner_options", "fail_at", "rate", "seed", "mode", "factor")
 SLOW_FACTOR = 1.5   # mode slow: a call lasts this many time caps
+SLOWDOWN_FACTOR = 1.5   # mode slowdown: the default factor on the inner solve time
 
 
-def schedule(n_steps: int, fail_at=(), rate: float = 0.0, seed: int = 0) -> list[int]:
-    """The steps (0-based, ascending) among the first ``n_steps`` that get a fault."""
+def schedule(n_steps: int, fail_at=(), rate: float | None = 0.0, seed: int = 0, mode: str = "fail") -> list[int]:
+    """The steps (0-based, ascending) among the first ``n_steps`` that get a fault
+    (``rate`` None: the mode's default, 1 for ``slowdown``, else 0)."""
+    if rate is None:
+        rate = 1.0 if mode == "slowdown" else 0.0
     draws = np.random.default_rng(seed).random(n_steps)
     chosen = set(int(k) for k in fail_at)
     return [k for k in range(n_steps) if k in chosen or draws[k] < rate]
@@ -85,12 +99,17 @@ class Fault(Solver):
         if not isinstance(inner_options, dict):
             raise ConfigError("solver.options.inner_options", inner_options, "must be a mapping")
         self.fail_at = _fail_at(opts.get("fail_at") or ())
-        self.rate = check_real("solver.options.rate", opts.get("rate", 0.0), lo=0.0, hi=1.0)
         self.seed = check_int("solver.options.seed", opts.get("seed", 0), lo=0)
         mode = opts.get("mode", "fail")
         if isinstance(mode, float) and math.isnan(mode):    # YAML and Hydra read a bare nan as a float
             mode = "nan"
         self.mode = check_choice("solver.options.mode", mode, MODES)
+        rate = opts.get("rate")
+        if rate is None:
+            rate = 1.0 if self.mode == "slowdown" else 0.0
+        self.rate = check_real("solver.options.rate", rate, lo=0.0, hi=1.0)
+        factor = opts.get("factor")
+        self.factor = check_real("solver.options.factor", SLOWDOWN_FACTOR if factor is None else factor, lo=1.0)
         if self.mode == "slow" and cfg.time_cap is None:
             raise ConfigError("solver.time_cap", None, "solver.options.mode=slow needs a time cap to run past")
         from . import make      # late: this module is itself loaded through make
@@ -140,9 +159,19 @@ class Fault(Solver):
             return SolveResult(x=np.full(np.shape(res.x), np.nan), f=float("nan"), success=res.success,
                                status=f"{tag} ({res.status})", iterations=res.iterations,
                                solve_time=res.solve_time, lam_x=nan(res.lam_x), lam_g=nan(res.lam_g))
+        if self.mode == "slowdown":
+            return self._slowdown(res, tag)
         until = t0 + SLOW_FACTOR * self.cfg.time_cap
         while (left := until - time.perf_counter()) > 0:
             time.sleep(left)
         return SolveResult(x=res.x, f=res.f, success=res.success, status=f"{tag} ({res.status})",
                            iterations=res.iterations, solve_time=time.perf_counter() - t0,
                            lam_x=res.lam_x, lam_g=res.lam_g)
+
+    def _slowdown(self, res: SolveResult, tag: str) -> SolveResult:
+        """Sleep (factor - 1) x the inner solve time; report the inner time plus the sleep."""
+        t0 = time.perf_counter()
+        until = t0 + (self.factor - 1.0) * max(float(res.solve_time), 0.0)
+        while (left := until - time.perf_counter()) > 0:
+            time.sleep(left)
+        return replace(res, status=f"{tag} ({res.status})", solve_time=res.solve_time + (time.perf_counter() - t0))
