@@ -90,10 +90,18 @@ def _worst_ratio(latest: Path, baseline: dict) -> tuple[float | None, str | None
     return best
 
 
+def _loadavg() -> float | None:
+    try:
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return None
+
+
 def one_pass(kind: str, index: int, work: Path, baseline: Path, overrides: list, load: bool) -> dict:
     sweep, out = work / f"{kind}-{index}", work / f"perf-{kind}-{index}"
     cmd = [sys.executable, "-m", "bench", "+experiment=nightly", *(SLOWED if kind == "slowed" else []),
            *overrides, f"hydra.sweep.dir={sweep}"]
+    load_before = _loadavg()
     hog = _hog() if load else None
     t0 = time.time()
     try:
@@ -105,6 +113,7 @@ def one_pass(kind: str, index: int, work: Path, baseline: Path, overrides: list,
         if hog is not None:
             hog.kill()
             hog.wait()
+    load_after = _loadavg()
     (work / f"{kind}-{index}.track.txt").write_text(track.stdout + track.stderr)
     regressions = _rows(track.stdout, "regressions against")
     noise = _rows(track.stdout, "not significantly slower")
@@ -112,7 +121,7 @@ def one_pass(kind: str, index: int, work: Path, baseline: Path, overrides: list,
     return {"kind": kind, "index": index, "sweep_exit": code, "track_exit": track.returncode,
             "regressions": regressions, "not_significant": noise, "worst_timing_ratio": ratio,
             "worst_timing_figure": name, "minutes": round((time.time() - t0) / 60, 1),
-            "sweep": str(sweep), "load": load}
+            "sweep": str(sweep), "load": load, "loadavg_1min": [load_before, load_after]}
 
 
 def tally(results: list) -> tuple[str, bool]:
@@ -162,7 +171,8 @@ def main(argv=None) -> int:
             f.write(json.dumps(r) + "\n")
         worst = (f"; largest timing now/baseline {r['worst_timing_ratio']:.3f} ({r['worst_timing_figure']})"
                  if r["worst_timing_ratio"] is not None else "")
-        print(f"[{kind} {i}] {_ok(r)} ({r['minutes']} min){worst}")
+        la = "/".join(f"{x:.1f}" for x in r["loadavg_1min"] if x is not None)
+        print(f"[{kind} {i}] {_ok(r)} ({r['minutes']} min, load average {la} before/after){worst}")
         for name in r["regressions"]:
             print(f"    regression: {name}")
         for name in r["not_significant"]:

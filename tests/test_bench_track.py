@@ -684,3 +684,27 @@ def test_a_stand_in_solver_is_tracked_under_the_name_it_stands_in_for(tmp_path, 
     assert set(tracked.groups) == {"scenario-nominal_solver-ipopt", "scenario-nominal_solver-sqp",
                                    "scenario-nominal_solver-fault_slowdown"}
     assert any("would all be tracked as scenario-nominal_solver-sqp" in w for w in tracked.warnings)
+
+
+def test_the_noise_benchmark_reads_track_output_and_counts_runs():
+    from bench import track_noise
+
+    out = ("bench.track: 1 timing figures past their factor but not significantly slower per step (noise, not counted):\n"
+           "figure  baseline  now  limit\n------  --------  ---  -----\n"
+           "study-a_solver-rti_daqp/solve_time_max_ratio  0.004  0.02  <= 0.009 (2x) or p >= 0.01: mannwhitneyu p 0.99\n"
+           "bench.track: 2 regressions against baseline b.json (git x, d); compared: timing:\n"
+           "figure  baseline  now  limit\n------  --------  ---  -----\n"
+           "study-a_solver-sqp/solve_time_median_ratio  0.9  1.8  <= 1.1 (1.25x) or p >= 0.01: mannwhitneyu p 6e-08\n"
+           "study-b_solver-sqp/solve_time_max_ratio  1  3  <= 2 (2x) or p >= 0.01: mannwhitneyu p 1e-05\n")
+    assert track_noise._rows(out, "regressions against") == ["study-a_solver-sqp/solve_time_median_ratio",
+                                                             "study-b_solver-sqp/solve_time_max_ratio"]
+    assert track_noise._rows(out, "not significantly slower") == ["study-a_solver-rti_daqp/solve_time_max_ratio"]
+    runs = [{"kind": "unchanged", "track_exit": 0, "regressions": []},
+            {"kind": "unchanged", "track_exit": 1, "regressions": ["x_solver-sqp/solve_time_median_ratio"]},
+            {"kind": "slowed", "track_exit": 1, "regressions": ["x_solver-sqp/solve_time_median_ratio"]},
+            {"kind": "slowed", "track_exit": 1, "regressions": ["x_solver-rti_daqp/status"]},
+            {"kind": "slowed", "track_exit": 0, "regressions": []}]
+    text, ok = track_noise.tally(runs)
+    assert not ok and text.splitlines() == ["unchanged: 1/2 runs with a regression",
+                                            "slowed:    1/3 runs with a regression naming sqp (1/3 naming only sqp)"]
+    assert track_noise.tally(runs[:1] + runs[2:3])[1]
