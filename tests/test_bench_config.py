@@ -40,7 +40,7 @@ def test_default_config_is_hoverforms_defaults():
     # conf spells out the (empty) raw IPOPT options; the plug-in sees the same thing
     assert Ipopt(s).options() == Ipopt(r).options()
     assert bench == {"task": "run", "viewer": False, "redo": False, "retry_failed": False, "log_rerun": True,
-                     "seed": 0, "study": None, "experiment": None}
+                     "seed": 0, "study": None, "experiment": None, "rep": None}
 
 
 def test_mpc_thesis_is_table_4_2():
