@@ -17,10 +17,10 @@ experiment:
       solver: rti_daqp
       max_steps: 4000          # to the end of the path at every size (the 1024 grid: ~3900 steps)
       log_rerun: false
-    kinds:                     # every other formation kind at 64 and 256 members, to the end
-      scenario: scaling
+    kinds:                     # every other formation kind at 16 and 64 members (a 256-member line
+      scenario: scaling        # needs a 382 m radius: 20 000 steps for its first turn)
       formation: line,wedge,column
-      formation.size: 64,256
+      formation.size: 16,64
       solver: rti_daqp
       max_steps: 4000
       log_rerun: false
