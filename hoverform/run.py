@@ -271,15 +271,15 @@ def run(cfg: RunConfig, observer: Observer | None = None) -> RunResult:
                                           or t - off_since > STOP_TIMEOUT):
                 status = "off"
                 break
-            if s_c >= su.refs.profile.s_end:
+            if s_c >= su.refs.profile.s_end and off_since is None:
                 status = "ok"
                 break
             plant.step(inputs, Ts)
             if not np.all(np.isfinite(plant.state)):
                 error = "plant state became non-finite"
                 break
-        else:
-            status = "ok"      # a step budget, not a fault: reached_end says whether the path was done
+        else:   # a step budget, not a fault: reached_end says whether the path was done; switched off stays off
+            status = "off" if off_since is not None else "ok"
     except DomainExit as exc:
         error = str(exc)
         events.append({"step": len(rows), "t": len(rows) * Ts, "kind": "domain", "craft": exc.craft,

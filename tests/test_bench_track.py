@@ -645,10 +645,11 @@ def test_stored_samples_are_capped_order_statistics():
 
 
 def test_a_version_1_baseline_still_loads_and_is_upgraded(sweep, perf, tmp_path, capsys):
-    old = json.loads((ROOT / "results" / "perf" / "baseline_ci.json").read_text())
-    assert old["version"] == 1 and "samples" not in old
-    track.check_baseline(old)
     assert run(sweep, perf, "--update-baseline") == 0
+    old = json.loads((perf / "baseline.json").read_text())        # a version-1 file: no samples, abs + rel timing
+    old.update(version=1, tolerances={**old["tolerances"], "timing": {"abs": 0.1, "rel": 0.75}})
+    old.pop("samples")
+    track.check_baseline(old)
     data = json.loads((perf / "baseline.json").read_text())
     data.update(version=1, tolerances={**data["tolerances"], "timing": {"abs": 0.1, "rel": 0.75}})
     data.pop("samples")
