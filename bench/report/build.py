@@ -556,9 +556,42 @@ def section_skipped(ctx: Ctx) -> str:
     return "\n".join(["## Skipped files", ""] + [f"- {fmt.text(w)}" for w in ctx.sweep.warnings])
 
 
+#: the thesis experiment's configuration studies, each row a record (study name -> heading)
+CONFIG_STUDIES = {"thesis_config": "The thesis's own configuration (`mpc=thesis velocity_updater=thesis`)",
+                  "transcription_b8": "Transcription: dynamics collocated at node 0 too (B-8 as written)",
+                  "transcription": "Transcription: node 0 only carries the initial state (default), every node family"}
+CONFIG_COLUMNS = [("scenario", "scenario", fmt.text), ("solver", "solver", fmt.text), ("nodes", "nodes", fmt.text),
+                  ("N", "n_points", fmt.integer), ("status", "status", fmt.text),
+                  ("reached end", "reached_end", fmt.yes_no),
+                  ("max formation error (m)", "formation_err_max_m", fmt.num), ("max E_kc (m)", "ekc_max_m", fmt.num),
+                  ("max lateral error (m)", "pos_err_max_m", fmt.num),
+                  ("converge length (m)", "converge_length_vector_m", fmt.num),
+                  ("solver failures", "solver_failures", fmt.integer),
+                  ("solver unconverged", "solver_unconverged", fmt.integer),
+                  ("solve median (ms)", "solve_time_median_s", fmt.ms), ("solve max (ms)", "solve_time_max_s", fmt.ms),
+                  ("steps over Ts", "rt_violations", fmt.integer)]
+
+
+def section_configurations(ctx: Ctx) -> str:
+    """Shown only when the sweeps hold these studies (an empty string otherwise)."""
+    out = ["## Configurations beside the defaults (thesis weights and updater, transcription)", ""]
+    if "study" not in ctx.df.columns:
+        return ""
+    found = False
+    for study, title in CONFIG_STUDIES.items():
+        rows = ctx.df[ctx.df["study"].astype(str) == study]
+        if rows.empty:
+            continue
+        found = True
+        rows = rows.sort_values([c for c in ("scenario", "solver", "nodes") if c in rows.columns], kind="stable")
+        out += [f"### {title}", "", _machines_line(rows), "",
+                fmt.table([{label: f(r.get(key)) for label, key, f in CONFIG_COLUMNS} for _, r in rows.iterrows()]), ""]
+    return "\n".join(out) if found else ""
+
+
 BODY = (section_sizes, section_offset,
         *(partial(section_study, spec=spec) for spec in STUDIES),
-        section_cases, section_speed, section_scaling, section_runs)
+        section_cases, section_configurations, section_speed, section_scaling, section_runs)
 
 
 def build(dirs, out: Path | None = None) -> Path:
@@ -573,7 +606,7 @@ def build(dirs, out: Path | None = None) -> Path:
     ctx.out.mkdir(parents=True, exist_ok=True)
     body = [section(ctx) for section in BODY]
     # header and skipped files last: files skipped while building count too
-    parts = [header(ctx), *body, section_skipped(ctx)]
+    parts = [p for p in (header(ctx), *body, section_skipped(ctx)) if p]
     path = ctx.out / REPORT_FILE
     rec.atomic_write_text(path, "\n\n".join(parts) + "\n")
     return path
