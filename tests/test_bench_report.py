@@ -466,3 +466,17 @@ def test_success_rate_and_shgeom_in_the_solver_tables(qp_report):
         # the fastest median is not the best shgeom: its unconverged steps count at Ts
         assert sqp["solve time shgeom (× best)"] == "1.00" and rti[median] < sqp[median]
         assert ipopt["max formation error (m)"] == "0.0123"
+
+
+def test_configuration_studies_are_shown_beside_the_defaults(tmp_path):
+    d = tmp_path / "sweep"
+    _job(d, "study-thesis_config_scenario-nominal_solver-sqp", study="thesis_config", experiment="thesis",
+         scenario="nominal", solver="sqp", formation_err_max_m=0.0251, status="ok")
+    _job(d, "study-thesis_config_scenario-disturbance_solver-sqp", study="thesis_config", experiment="thesis",
+         scenario="disturbance", solver="sqp", formation_err_max_m=0.5718, status="off", reached_end=False)
+    md = build([d]).read_text()
+    sec = md.split("## Configurations beside the defaults")[1].split("\n## ")[0]
+    assert "mpc=thesis velocity_updater=thesis" in sec and "Transcription" not in sec
+    rows = _table(sec, "scenario")
+    assert rows["nominal"]["status"] == "ok" and rows["nominal"]["max formation error (m)"] == "0.0251"
+    assert rows["disturbance"]["status"] == "off" and rows["disturbance"]["reached end"] == "no"
