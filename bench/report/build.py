@@ -426,7 +426,8 @@ SIZE_PANELS = (("variables", "nlp_variables"), ("constraints", "nlp_constraints"
 
 
 def growth_statement(all_series) -> str:
-    best = studies.fastest(all_series)
+    fitted = [s for s in all_series if studies.growth(s, min_size=FIT_MIN_MEMBERS) is not None]
+    best = studies.fastest(fitted) or studies.fastest(all_series)
     if best is None:
         return "Growth: no solve times to fit."
     fit = studies.growth(best, min_size=FIT_MIN_MEMBERS)
