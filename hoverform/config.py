@@ -202,8 +202,9 @@ class MpcConfig:
     (time formulation; None: horizon / u_ref).
 
     Defaults: Table 4-2 where it fits the MVWT craft (K_d = 1, H = 0.5 m,
-    Ts = 0.2 s); K_u, K_U, K_dd and N retuned for it (see README: with the
-    thesis's K_u = 1/12, K_U = 1/100, N = 5 the loop lags and oscillates).
+    Ts = 0.2 s); K_u, K_U, K_dd and N retuned for it (README, departures: with
+    the thesis's K_u = 1/12, K_U = 1/100, N = 5 the nominal case stays inside
+    2.5 cm but disturbances and the line start recover more slowly).
     """
 
     formulation: str = "spatial"

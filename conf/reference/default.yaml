@@ -1,4 +1,5 @@
-# offset: exact (true projection) | approximated (switch points + cubic, 4-1-1).
+# offset: exact (true projection, default) | approximated (switch points + cubic, 4-1-1;
+# up to 8 cm off for members ahead of V_c on the thesis path).
 # Speeds in m/s; start_speed: the minimum speed craft start from (spec 5).
 offset: exact
 # speed: rigid (the slot's speed along the rigid sweep, spec erratum 10) | thesis
