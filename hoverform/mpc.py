@@ -22,11 +22,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import MpcConfig
+from .config import MpcConfig, SolverConfig
 from .ocp.spatial import SpatialOCP
 from .ocp.temporal import TemporalOCP
 from .path import Path
 from .reference import References
+from .solvers import make as make_solver
 from .solvers.base import SolveResult, Solver
 from .vehicle import VehicleParams
 
@@ -104,9 +105,7 @@ class _MPC:
         res = self._solve_once(self.solver, p, x0)
         if self.solver.one_qp and not (res.success and res.finite):
             if self.rescue is None:
-                from .config import SolverConfig
-                from .solvers import make
-                self.rescue = make(SolverConfig(name="ipopt", max_iter=self.solver.cfg.max_iter))
+                self.rescue = make_solver(SolverConfig(name="ipopt", max_iter=self.solver.cfg.max_iter))
                 self.rescue.build(self.ocp.nlp)
             full = self._solve_once(self.rescue, p, x0)
             full.solve_time += res.solve_time

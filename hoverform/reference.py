@@ -13,9 +13,10 @@ craft's *own* arc length, so that a whole formation is looked up at once.
 - speed ``rigid`` (default; spec erratum 10): the slot's own speed
   u_r,k = u_c(sigma) |dp_k/dsigma| = u_c sqrt((1 - kappa(sigma) b)^2 + (kappa(sigma) a)^2),
   kappa(sigma) V_c's curvature, tabulated against the member's own arc length
-  s_k(sigma): a craft that rides d_ref(s_k) at u_r(s_k) stays in its slot (the
-  tables are kinematically consistent with the sweep; the jumps at V_c's
-  switch points are kept, not smoothed, since smoothing them moves the slot).
+  s_k(sigma) and read at the member's slot (``slot_s_at``): a craft that rides
+  d_ref(s_k) at its slot's speed stays in its slot (the tables are kinematically
+  consistent with the sweep; the jumps at V_c's switch points are kept, not
+  smoothed, since smoothing them moves the slot).
 - speed ``thesis`` (Algorithm 3, corrected, an approximation): u_r,k =
   u_c(sigma) (1 - kappa(s_k) d_ref,k) at the knots, cubic in between; a jump
   at a knot is spread over ``transition`` m of V_c's path. Exact only for a
@@ -278,8 +279,7 @@ def kink_dips(path: Path, formation: Formation, cfg: ReferenceConfig, drag_per_m
         if dk * r_max * cfg.u_ref <= cfg.kink_speed:
             continue
         u_min = max(cfg.start_speed, cfg.kink_speed / (dk * r_max))
-        dcfg = replace(cfg, u_ref=cfg.u_ref, start_speed=u_min)
-        L = max(cfg.transition, brake_length(dcfg, drag_per_m))
+        L = max(cfg.transition, brake_length(replace(cfg, start_speed=u_min), drag_per_m))
         out.append((float(at), u_min, L))
     return tuple(out)
 
