@@ -5,9 +5,12 @@ baseline) turn a measurement into inputs for every craft. Per-step data goes in
 as NLP parameters; the initial guess is the previous solution shifted along the
 horizon (``warm``) or the same fixed guess every step (``cold``, thesis 4-1-4).
 
-Faults: when the one QP of a real-time iteration fails (e.g. infeasible after
-a hard push), the full NLP of the same step is solved (IPOPT, built on first
-need) before anything else. A solve that still fails, or returns NaN/inf,
+Faults: when a warm-started solve fails, the step is solved once more from the
+cold guess (a failed warm point is a bad place to start again: measured after
+hard pushes, IPOPT from the failed RTI's point needed 180-1360 iterations, from
+the cold guess 25-30, to an equal or lower cost). When the one QP of a real-time
+iteration fails (e.g. infeasible after a hard push), that second solve is of the
+full NLP (IPOPT, built on first need). A solve that still fails, or returns NaN/inf,
 falls back to the shifted previous plan; after ``max_failures`` consecutive
 failures the controller brakes (zero thrust, yaw-rate damping). Nothing
 non-finite ever reaches the plant. A solve stopped at its iteration or time
@@ -49,7 +52,7 @@ class Plan:
     status: str = ""
     timing: dict = field(default_factory=dict)
     result: str = CONVERGED     # converged | unconverged (stopped at a limit) | failed
-    rescued: bool = False       # the RTI's QP failed and the full NLP solved the step
+    rescued: bool = False       # the first solve failed; the second (cold start, or the full NLP for an RTI) solved the step
     stalled: np.ndarray | None = None   # craft lifted to the minimum progress speed (spatial)
 
 
@@ -100,20 +103,27 @@ class _MPC:
                     status=res.status, result=result, rescued=res.rescued,
                     timing={"t_params": t_params, "t_solve": res.solve_time, "t_extract": t2 - t1})
 
-    def _solve(self, p: np.ndarray, x0: np.ndarray) -> SolveResult:
-        """One solve (or one per block); a failed real-time iteration is solved again as a full NLP."""
+    def _solve(self, p: np.ndarray, x0: np.ndarray, cold: np.ndarray | None = None) -> SolveResult:
+        """One solve (or one per block). A failure is solved once more from ``cold`` (when the
+        first start was another point), as the full NLP when the solver is a real-time iteration."""
         res = self._solve_once(self.solver, p, x0)
-        if self.solver.one_qp and not (res.success and res.finite):
+        if res.success and res.finite:
+            return res
+        again = None
+        if self.solver.one_qp:
             if self.rescue is None:
                 self.rescue = make_solver(SolverConfig(name="ipopt", max_iter=self.solver.cfg.max_iter))
                 self.rescue.build(self.ocp.nlp)
-            full = self._solve_once(self.rescue, p, x0)
-            full.solve_time += res.solve_time
-            full.iterations += res.iterations
-            full.status = f"{res.status}; full NLP: {full.status}"
-            full.rescued = full.success and full.finite
-            return full
-        return res
+            again, what = self._solve_once(self.rescue, p, x0 if cold is None else cold), "full NLP"
+        elif cold is not None and not np.array_equal(cold, x0):
+            again, what = self._solve_once(self.solver, p, cold), "cold start"
+        if again is None:
+            return res
+        again.solve_time += res.solve_time
+        again.iterations += res.iterations
+        again.status = f"{res.status}; {what}: {again.status}"
+        again.rescued = again.success and again.finite
+        return again
 
     def _solve_once(self, solver: Solver, p: np.ndarray, x0: np.ndarray) -> SolveResult:
         """One solve of the whole NLP, or (decomposed) one solve per craft block, merged."""
@@ -181,9 +191,10 @@ class SpatialMPC(_MPC):
         shifted = self._shifted(s_nodes, H)      # the warm guess, and the fallback plan either way
         if shifted is not None:
             shifted[0][:, 0, :] = xi0
-        x0 = self.ocp.pack(*shifted) if self.mpc.warm_start and shifted else self.cold_guess(xi0, uref)
+        cold = self.cold_guess(xi0, uref)
+        x0 = self.ocp.pack(*shifted) if self.mpc.warm_start and shifted else cold
         t_params = time.perf_counter() - t_start
-        res = self._solve(p, x0)
+        res = self._solve(p, x0, cold)
         plan = self._finish(res, t_params, s_nodes, shifted, state)
         plan.stalled = self.stalled.copy()
         return plan
@@ -248,15 +259,13 @@ class TemporalMPC(_MPC):
         shifted = self._shifted(tn, T)
         if shifted is not None:
             shifted[0][:, 0, :] = x0
-        if self.mpc.warm_start and shifted:
-            guess = self.ocp.pack(*shifted)
-        else:
-            xs = np.repeat(x0[:, None, :], coll.n, axis=1)
-            Us = np.zeros((n, coll.n, 2))
-            Us[..., 0] = self.vp.du * u
-            guess = self.ocp.pack(xs, Us)
+        xs = np.repeat(x0[:, None, :], coll.n, axis=1)
+        Us = np.zeros((n, coll.n, 2))
+        Us[..., 0] = self.vp.du * u
+        cold = self.ocp.pack(xs, Us)
+        guess = self.ocp.pack(*shifted) if self.mpc.warm_start and shifted else cold
         t_params = time.perf_counter() - t_start
-        res = self._solve(p, guess)
+        res = self._solve(p, guess, cold)
         plan = self._finish(res, t_params, tn, shifted, state)
         plan.stalled = self.stalled.copy()
         return plan

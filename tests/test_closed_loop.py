@@ -8,7 +8,7 @@ import pytest
 
 import hoverform
 from hoverform import scenarios
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from hoverform.config import Impulse, MpcConfig, ReferenceConfig, RunConfig, SolverConfig, UpdaterConfig
@@ -142,6 +142,8 @@ def test_time_domain_baseline_flies_the_nominal_case_in_formation():
 @settings(max_examples=6, deadline=None, suppress_health_check=list(HealthCheck))
 @given(craft=st.integers(1, 3), direction=st.sampled_from(["left", "right", "back", "forward"]),
        magnitude=st.floats(0.5, 6.0))
+@example(craft=2, direction="left", magnitude=1.59375)    # found: a plan spun the craft (e up to 9 rad)
+@example(craft=2, direction="right", magnitude=2.6777366070961977)   # found: 4 failed solves in a row
 def test_a_push_past_t1_always_switches_the_formation_off(craft, direction, magnitude):
     """Safety sees every direction: whenever E_m (the vector error) reaches t1 the run goes off,
     never failed, and every step is recorded with finite values."""

@@ -370,3 +370,40 @@ def test_the_quick_fault_suite_loses_nothing(capsys):
     last = capsys.readouterr().out.strip().splitlines()[-1]
     m = re.fullmatch(r"bad inputs tried: (\d+), faults injected: (\d+), runs killed: (\d+), records lost: 0", last)
     assert m and int(m[1]) == len(faults.CLI_INPUTS) and int(m[2]) > 10 and int(m[3]) == 1
+
+
+
+def test_a_failed_warm_solve_is_solved_again_from_the_cold_guess():
+    """The second attempt starts from the cold guess, not from the point that just failed;
+    its success is a rescue, and its iterations add to the step's."""
+    from hoverform import mpc as mpc_mod
+    from hoverform.config import RunConfig, SolverConfig
+    from hoverform.run import build, initial_state
+
+    su = build(RunConfig(solver=SolverConfig(name="ipopt")))
+    ctl, starts = su.controller, []
+
+    class WarmFails(type(ctl.solver)):
+        fail_next = False
+
+        def solve(self, p, x0, lam_x0=None, lam_g0=None):
+            starts.append(np.array(x0, copy=True))
+            res = super().solve(p, x0, lam_x0, lam_g0)
+            if self.fail_next:
+                self.fail_next = False
+                res.success, res.status = False, "injected warm failure"
+            return res
+
+    ctl.solver = WarmFails(ctl.solver.cfg)
+    ctl.solver.build(ctl.ocp.nlp)
+    x = initial_state(su)
+    pr = su.path.project(x[:, :2], su.refs.start_coords()[0], 0.5)
+    coords = np.stack([pr.s, pr.d, x[:, 2] - su.path.heading(pr.s)], axis=1)
+    first = ctl.control(0.0, x, coords, np.ones(len(x)))
+    assert first.ok and not first.rescued and len(starts) == 1
+    ctl.solver.fail_next = True
+    plan = ctl.control(0.2, x, coords, np.ones(len(x)))
+    cold = ctl.cold_guess(None, np.zeros((len(x), ctl.ocp.N)))
+    assert len(starts) == 3 and not np.array_equal(starts[1], cold) and np.array_equal(starts[2], cold)
+    assert plan.ok and plan.rescued and plan.mode == mpc_mod.SOLVED
+    assert "injected warm failure; cold start: " in plan.status

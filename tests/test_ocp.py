@@ -113,3 +113,13 @@ def test_initial_node_residual_makes_a_slow_craft_under_act():
         out[initial] = (Us[0, 0, 0], xs[0, -1, 0])
     (tau_b8, u_b8), (tau_free, u_free) = out[True], out[False]
     assert tau_free > 2 * tau_b8 and u_free > u_b8 + 0.05
+
+
+def test_plans_keep_the_heading_error_within_a_half_turn():
+    """Box bounds |e| <= pi on nodes 1..N-1 (none on node 0, the measurement): near
+    s' = sdot_min a plan could otherwise spin the craft in place (measured: e up to 9 rad)."""
+    ocp, *_ = _one_craft()
+    lb = ocp.nlp.lbx.reshape(-1, osp.NZ)[:, osp.E_INDEX]
+    ub = ocp.nlp.ubx.reshape(-1, osp.NZ)[:, osp.E_INDEX]
+    assert np.isinf(lb[0]) and np.isinf(ub[0])
+    assert np.all(lb[1:] == -np.pi) and np.all(ub[1:] == np.pi)

@@ -7,7 +7,8 @@ For every craft i over s in [s_i0, s_i0 + H], with N nodes tau in [-1, 1]:
     s.t. xi_i0 = measured state
          w_ij (2/H) (X_i D^T)_j = q_ij f_time(...)   (multiplied form, hoverform.spatial)
                                   at j = 1..N-1, and at j = 0 too if ``mpc.collocate_initial``
-         w_ij >= sdot_min q_ij,  q_ij >= Q_MIN,   tau1 in [tau1_min, tau1_max], |tau2| <= tau2_max
+         w_ij >= sdot_min q_ij,  q_ij >= Q_MIN (progress, domain),  |e_ij| <= pi for j >= 1
+         tau1 in [tau1_min, tau1_max], |tau2| <= tau2_max
 
 Initial node (``mpc.collocate_initial``): B-8 collocates the dynamics at node 0
 as well as fixing xi(s_0) = xi_0. At low progress speed the spatial dynamics
@@ -18,6 +19,11 @@ tau1 = 0.26 N with it, 0.77 N without). Without it (the default, measured in
 the report's transcription study) the N node states carry N - 1 collocation
 conditions plus the initial condition, as Radau IIA and Gauss collocation do;
 the input at node 0 is then the input polynomial's value at s_0.
+
+Heading bound: near s' = sdot_min one metre of path takes a long time, and
+after a hard push the plan could spin the craft in place (measured: e up to
+9 rad at the nodes, found by the safety property test). |e| <= pi at the free
+nodes rules that out; it is never active in the thesis cases.
 
 The last term (beyond the thesis; ``K_dd = 0`` gives eq. 3-5 exactly) weighs the
 lateral rate d' = dd/ds against the reference's: it damps the lateral motion,
@@ -46,6 +52,8 @@ from ..spatial import N_XI, Q_MIN, residual
 from ..vehicle import VehicleParams
 
 NZ = N_XI + 2          # per node: u, v, r, d, e, tau1, tau2
+E_INDEX = 4            # the heading error e in a node's state
+E_MAX = np.pi          # rad: a plan never turns the craft a full half-turn off the path (spins where s' ~ sdot_min)
 MX_ABOVE = 128         # craft count from which the NLP is an MX map (SX solves 3-4x faster)
 
 
@@ -130,8 +138,10 @@ def collocated_nodes(N: int, initial: bool) -> range:
 def block_bounds(vp: VehicleParams, N: int, collocate_initial: bool) -> tuple[np.ndarray, ...]:
     """(lbz, ubz, lbg, ubg) of one craft block."""
     nc = len(collocated_nodes(N, collocate_initial))
-    lbz = np.tile(np.r_[[-np.inf] * N_XI, vp.tau1_min, -vp.tau2_max], N)
-    ubz = np.tile(np.r_[[np.inf] * N_XI, vp.tau1_max, vp.tau2_max], N)
+    lbz = np.tile(np.r_[[-np.inf] * N_XI, vp.tau1_min, -vp.tau2_max], (N, 1))
+    ubz = np.tile(np.r_[[np.inf] * N_XI, vp.tau1_max, vp.tau2_max], (N, 1))
+    lbz[1:, E_INDEX], ubz[1:, E_INDEX] = -E_MAX, E_MAX     # node 0 is the measurement
+    lbz, ubz = lbz.ravel(), ubz.ravel()
     lbg = np.r_[np.zeros(N_XI + N_XI * nc + N), np.full(N, Q_MIN)]
     ubg = np.r_[np.zeros(N_XI + N_XI * nc), np.full(2 * N, np.inf)]
     return lbz, ubz, lbg, ubg

@@ -84,7 +84,7 @@ class SolveResult:
     lam_x: np.ndarray | None = None
     lam_g: np.ndarray | None = None
     limit: bool = False
-    rescued: bool = False     # set by the controller: a failed RTI step solved as a full NLP
+    rescued: bool = False     # set by the controller: a failed solve solved again (cold start, or full NLP for an RTI)
 
     @property
     def finite(self) -> bool:
