@@ -356,6 +356,9 @@ def _identity(cfg: RunConfig, bench: dict, rid: str) -> dict:
         "velocity_updater": cfg.velocity_updater.enabled, "vehicle": cfg.vehicle.name,
         "formation_kind": cfg.formation.kind, "formation_size": cfg.formation.size,
         "n_vehicles": cfg.formation.size + 1, "max_steps": cfg.max_steps, "seed": bench.get("seed"),
+        "mpc_name": m.name, "updater_name": cfg.velocity_updater.name,
+        "mass_scale": float(cfg.plant.mass_scale), "drag_scale": float(cfg.plant.drag_scale),
+        "position_noise_m": float(cfg.plant.position_noise),
     }
 
 
@@ -479,7 +482,7 @@ def job(cfg: DictConfig) -> dict:
 
             rerun = _rerun_observer(job_dir / records.RRD_FILE, bench["viewer"]) if bench["log_rerun"] else None
             fan = _Ended(Fanout(progress, rerun))
-            result = run(run_cfg, observer=fan)
+            result = run(run_cfg, observer=fan, seed=seed)
             if not fan.ended:
                 fan.on_end(result, None)
             records.write_steps(job_dir, result.steps)

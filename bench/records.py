@@ -131,6 +131,12 @@ REQUIRED_KEYS: dict[str, tuple] = {
 #: keys a record may lack (older records); when present, of these types
 OPTIONAL_KEYS: dict[str, tuple] = {
     "code_hash": _S,            # sha256 of the hoverform source that made it (code_hash())
+    "mpc_name": _S,             # the controller presets (mpc.name, velocity_updater.name)
+    "updater_name": _S,
+    "mass_scale": _F,           # plant mismatch: m, and du, dv, dr, times these
+    "drag_scale": _F,
+    "position_noise_m": _F,     # std of the measured x, y
+    "first_step_over_bound": _I + _N,   # first step with a member's vector error over 5 cm (null: never)
 }
 
 #: figures that are null in a record that has no closed-loop result

@@ -9,7 +9,7 @@ Units: SI (m, s, kg, N, N m); angles in radians.
 from __future__ import annotations
 
 import math
-from dataclasses import MISSING, dataclass, field, fields, is_dataclass
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass, replace
 
 import numpy as np
 
@@ -63,6 +63,12 @@ def check_int(name: str, value, *, lo=None, hi=None) -> int:
 def check_choice(name: str, value, choices) -> str:
     if value not in choices:
         raise ConfigError(name, value, f"must be one of {', '.join(map(str, choices))}")
+    return value
+
+
+def check_name(name: str, value) -> str:
+    if not isinstance(value, str) or not value:
+        raise ConfigError(name, value, "must be a non-empty string")
     return value
 
 
@@ -205,8 +211,10 @@ class MpcConfig:
     Ts = 0.2 s); K_u, K_U, K_dd and N retuned for it (README, departures: with
     the thesis's K_u = 1/12, K_U = 1/100, N = 5 the nominal case stays inside
     2.5 cm but disturbances and the line start recover more slowly).
+    ``name``: the preset's name (a label for results; not a setting).
     """
 
+    name: str = "default"
     formulation: str = "spatial"
     nodes: str = "lgl"
     n_points: int = 7
@@ -225,6 +233,7 @@ class MpcConfig:
     input_scale: str = "actuator"
 
     def __post_init__(self):
+        check_name("mpc.name", self.name)
         check_choice("mpc.formulation", self.formulation, FORMULATIONS)
         check_choice("mpc.nodes", self.nodes, NODE_FAMILIES)
         check_int("mpc.n_points", self.n_points, lo=2, hi=MAX_POINTS)
@@ -259,6 +268,7 @@ class UpdaterConfig:
     (None: unbounded): clip of the speed factors.
     """
 
+    name: str = "default"
     enabled: bool = True
     error: str = "along_track"
     t1: float = 0.4
@@ -271,6 +281,7 @@ class UpdaterConfig:
     factor_max: float | None = 1.5
 
     def __post_init__(self):
+        check_name("velocity_updater.name", self.name)
         check_bool("velocity_updater.enabled", self.enabled)
         check_choice("velocity_updater.error", self.error, UPDATER_ERRORS)
         check_real("velocity_updater.t1", self.t1, positive=True)
@@ -337,12 +348,34 @@ class SolverConfig:
 
 @dataclass(frozen=True)
 class PlantConfig:
-    """Plant integration: RK4 with ``substeps`` per sample time."""
+    """The simulated craft: RK4 with ``substeps`` per sample time, and model mismatch.
+
+    The controller keeps the nominal vehicle model; the plant's mass m is
+    ``mass_scale`` times it and its drag (du, dv, dr) ``drag_scale`` times it.
+    ``position_noise`` (m) is the standard deviation of the measured x, y of each
+    member (V_c is virtual and measured exactly); figures are computed from the
+    true state. The noise is seeded from the run's ``seed``.
+    """
 
     substeps: int = 10
+    mass_scale: float = 1.0
+    drag_scale: float = 1.0
+    position_noise: float = 0.0
 
     def __post_init__(self):
         check_int("plant.substeps", self.substeps, lo=1, hi=10_000)
+        for k in ("mass_scale", "drag_scale"):
+            object.__setattr__(self, k, check_real(f"plant.{k}", getattr(self, k), positive=True, hi=100.0))
+        object.__setattr__(self, "position_noise",
+                           check_real("plant.position_noise", self.position_noise, nonneg=True, hi=10.0))
+
+    def vehicle(self, nominal: VehicleParams) -> VehicleParams:
+        """The plant's craft: the nominal one with mass and drag scaled."""
+        if self.mass_scale == 1.0 and self.drag_scale == 1.0:
+            return nominal
+        g = self.drag_scale
+        return replace(nominal, m=nominal.m * self.mass_scale, du=nominal.du * g, dv=nominal.dv * g,
+                       dr=nominal.dr * g)
 
 
 @dataclass(frozen=True)

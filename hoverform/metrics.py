@@ -101,5 +101,8 @@ def summarize(steps: pd.DataFrame, sample_time: float) -> dict:
         by_step = members.groupby("step")
         s_c = per_step.s.to_numpy()
         out["converge_length_m"] = settle_length(s_c, by_step.ekc.apply(lambda e: e.abs().max()).to_numpy())
-        out["converge_length_vector_m"] = settle_length(s_c, by_step.formation_err.max().to_numpy())
+        worst = by_step.formation_err.max()
+        out["converge_length_vector_m"] = settle_length(s_c, worst.to_numpy())
+        over = worst.index[worst.to_numpy() > BOUND]
+        out["first_step_over_bound"] = int(over[0]) if len(over) else None
     return out

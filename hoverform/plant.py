@@ -1,7 +1,7 @@
 """The simulated craft: time-domain dynamics integrated with RK4 sub-steps.
 
-Disturbances (velocity impulses) and failures are injected here only: the
-controller sees them through the measured state. Frames: state (x, y, psi) is
+Disturbances (velocity impulses), failures and measurement noise are injected
+here only: the controller sees them through ``measure()``. Frames: state (x, y, psi) is
 inertial, (u, v, r) body. Craft 0 is the virtual vehicle V_c (never disturbed).
 """
 
@@ -17,10 +17,21 @@ DIRECTION_ANGLE = {"forward": 0.0, "back": np.pi, "left": np.pi / 2, "right": -n
 class Plant:
     """n_craft hovercraft; ``step(inputs, dt)`` advances all of them under zero-order hold."""
 
-    def __init__(self, vehicle: VehicleParams, state: np.ndarray, substeps: int = 10):
+    def __init__(self, vehicle: VehicleParams, state: np.ndarray, substeps: int = 10,
+                 position_noise: float = 0.0, seed: int | None = 0):
         self.vehicle, self.substeps = vehicle, substeps
         self.state = np.array(state, float)
         self.failed = np.zeros(len(self.state), bool)
+        self.position_noise = position_noise
+        self.rng = np.random.default_rng(seed)
+
+    def measure(self) -> np.ndarray:
+        """The measured state: x, y of every member with Gaussian noise (m); V_c (craft 0) exact."""
+        if self.position_noise == 0.0:
+            return self.state
+        meas = self.state.copy()
+        meas[1:, :2] += self.rng.normal(0.0, self.position_noise, size=(len(meas) - 1, 2))
+        return meas
 
     def step(self, inputs: np.ndarray, dt: float) -> np.ndarray:
         U = np.array(inputs, float)

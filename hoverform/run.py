@@ -180,12 +180,18 @@ def _window(cfg: RunConfig) -> float:
     return max(0.5, 3.0 * cfg.reference.u_ref * cfg.mpc.sample_time)
 
 
-def run(cfg: RunConfig, observer: Observer | None = None) -> RunResult:
-    """Run one closed loop to the end of the path (or OFF, or failure)."""
+def run(cfg: RunConfig, observer: Observer | None = None, seed: int | None = 0) -> RunResult:
+    """Run one closed loop to the end of the path (or OFF, or failure).
+
+    ``seed`` seeds the plant's measurement noise (``plant.position_noise``).
+    The controller sees measured positions; every figure uses the true state.
+    """
     t_wall = time.perf_counter()
     su = build(cfg)
     Ts, sc = cfg.mpc.sample_time, cfg.scenario
-    plant = Plant(cfg.vehicle, initial_state(su), cfg.plant.substeps)
+    plant = Plant(cfg.plant.vehicle(cfg.vehicle), initial_state(su), cfg.plant.substeps,
+                  cfg.plant.position_noise, seed)
+    noisy = cfg.plant.position_noise > 0
     n = len(su.offsets)
     info = run_info(su)
     if observer:
@@ -199,8 +205,8 @@ def run(cfg: RunConfig, observer: Observer | None = None) -> RunResult:
         for step in range(cfg.max_steps):
             t = step * Ts
             t_step0 = time.perf_counter()
-            state = plant.state
-            pr = su.path.project(state[:, :2], s_guess, _window(cfg))
+            state, meas = plant.state, plant.measure()
+            pr = su.path.project(meas[:, :2], s_guess, _window(cfg))
             if not pr.ok.all():
                 k = int(np.argmax(~pr.ok))
                 raise DomainExit(k, STATUS_REASON[int(pr.status[k])], state[k, :2])
@@ -219,13 +225,22 @@ def run(cfg: RunConfig, observer: Observer | None = None) -> RunResult:
                 step_events.append({"step": step, "t": t, "kind": kind, "craft": ev.craft, "detail": detail})
             if step_events:
                 state = plant.state
+                meas = np.c_[meas[:, :2], state[:, 2:]] if noisy else state
             coords = np.stack([pr.s, pr.d, wrap_angle(state[:, 2] - su.path.heading(pr.s))], axis=1)
-            pos = state[:, :2]
             psi_c = float(su.path.heading(s_c))
-            E = updater.ekc(pos, su.offsets)
-            verr = metrics.vector_error(pos, psi_c, su.offsets)
-            E_upd = E if cfg.velocity_updater.error == "ekc" else updater.along_track(pos, su.offsets, psi_c)
-            Em = updater.safety_error(verr)
+            E = updater.ekc(state[:, :2], su.offsets)                       # true: the figures
+            verr = metrics.vector_error(state[:, :2], psi_c, su.offsets)
+            true_coords = coords
+            if noisy:        # the updater sees what the controller sees
+                pm = meas[:, :2]
+                tr = su.path.project(state[:, :2], pr.s, _window(cfg))
+                true_coords = np.stack([tr.s, tr.d, coords[:, 2]], axis=1)
+                E_m = updater.ekc(pm, su.offsets)
+                verr_m = metrics.vector_error(pm, psi_c, su.offsets)
+            else:
+                pm, E_m, verr_m = state[:, :2], E, verr
+            E_upd = E_m if cfg.velocity_updater.error == "ekc" else updater.along_track(pm, su.offsets, psi_c)
+            Em = updater.safety_error(verr_m)
             u_r = su.refs.u_r_at(su.refs.slot_s_at(s_c)[:, None])[:, 0]    # each slot's speed
             if cfg.mpc.formulation == "spatial":
                 mode, factor = updater.update(E_upd, Em, cfg.velocity_updater, su.gains)
@@ -244,9 +259,9 @@ def run(cfg: RunConfig, observer: Observer | None = None) -> RunResult:
             else:
                 if step == 0:     # the first plan is computed before the start, as on a real craft
                     t0 = time.perf_counter()
-                    su.controller.control(t, state, coords, factor)
+                    su.controller.control(t, meas, coords, factor)
                     info["prepare_time_s"] = time.perf_counter() - t0
-                plan = su.controller.control(t, state, coords, factor)
+                plan = su.controller.control(t, meas, coords, factor)
                 inputs = plan.inputs
                 if not plan.ok:
                     step_events.append({"step": step, "t": t, "kind": "solver_failure", "craft": -1,
@@ -257,7 +272,7 @@ def run(cfg: RunConfig, observer: Observer | None = None) -> RunResult:
             # measurement to inputs: the controller's whole step (less the untimed first plan)
             t_step = time.perf_counter() - t_step0 - (info.get("prepare_time_s", 0.0) if step == 0 else 0.0)
             stalled = plan.stalled if plan is not None and plan.stalled is not None else np.zeros(n, bool)
-            data = _step_data(su, step, t, s_c, state, coords, inputs, u_r, factor, E, verr, plan, mode,
+            data = _step_data(su, step, t, s_c, state, true_coords, inputs, u_r, factor, E, verr, plan, mode,
                               step_events)
             rows.append(_rows(data, stalled, plan, t_step))
             events += step_events

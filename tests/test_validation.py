@@ -91,9 +91,10 @@ BASE = to_dict(RunConfig())
 REAL_POS = ["scenario.radius", "scenario.lead_in", "scenario.lead_out", "reference.u_ref", "reference.start_speed",
             "reference.transition", "mpc.horizon", "mpc.sample_time", "mpc.sdot_min", "vehicle.m", "vehicle.Iz",
             "vehicle.du", "vehicle.dv", "vehicle.dr", "vehicle.tau1_max", "vehicle.tau2_max", "formation.spacing",
-            "velocity_updater.t1", "velocity_updater.t2", "velocity_updater.K1_c", "solver.tol"]
+            "velocity_updater.t1", "velocity_updater.t2", "velocity_updater.K1_c", "solver.tol",
+            "plant.mass_scale", "plant.drag_scale"]
 REAL_NONNEG = ["scenario.line_start_s", "mpc.K_d", "mpc.K_u", "mpc.K_U", "mpc.K_dd", "mpc.K_p", "vehicle.tau1_min",
-               "velocity_updater.factor_min"]
+               "velocity_updater.factor_min", "plant.position_noise"]
 NULLABLE_POS = ["mpc.time_horizon", "solver.time_cap", "velocity_updater.factor_max", "reference.kink_speed"]
 REAL_OR_LIST = ["velocity_updater.K1", "velocity_updater.K2"]
 INTS = {"mpc.n_points": 2, "formation.size": 1, "solver.max_iter": 1, "solver.max_failures": 1,
@@ -103,7 +104,8 @@ CHOICES = ["mpc.formulation", "mpc.nodes", "mpc.decomposition", "reference.offse
 BOOLS = ["mpc.warm_start", "velocity_updater.enabled", "scenario.fit_formation", "mpc.collocate_initial",
          "velocity_updater.slow_shape"]
 POSES = ["scenario.start", "scenario.goal"]
-NAMES = ["scenario.name", "vehicle.name", "vehicle.source", "solver.name", "solver.label"]
+NAMES = ["scenario.name", "vehicle.name", "vehicle.source", "solver.name", "solver.label", "mpc.name",
+         "velocity_updater.name"]
 EVENTS = ["scenario.impulses", "scenario.failures"]
 MAPPINGS = ["solver.options"]
 GROUPS = [k for k, v in BASE.items() if isinstance(v, dict)]

@@ -15,7 +15,8 @@ import pandas as pd
 
 IDENTITY = ("task", "scenario", "formulation", "decomposition", "solver", "nodes", "n_points",
             "horizon_m", "sample_time_s", "offset", "warm_start", "velocity_updater", "vehicle",
-            "formation_kind", "formation_size", "n_vehicles", "n_members", "max_steps")
+            "formation_kind", "formation_size", "n_vehicles", "n_members", "max_steps",
+            "mpc_name", "updater_name", "mass_scale", "drag_scale", "position_noise_m")
 #: identity columns of a closed-loop run that a label mentions when they vary
 LABEL_SKIP = ("task", "n_members")
 

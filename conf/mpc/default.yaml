@@ -2,6 +2,7 @@
 # (K_d = 1, H = 0.5 m, Ts = 0.2 s), K_u, K_U, K_dd and N retuned by the library
 # (the thesis's own values: mpc=thesis). horizon in m (spatial formulation);
 # time_horizon in s for the time formulation (null: horizon / reference.u_ref).
+name: default           # a label for results (the preset), not a setting
 formulation: spatial    # spatial | time
 nodes: lgl              # lgl | cgl | lgr | lg | radau (the last two: node 0 is no collocation point)
 n_points: 7

@@ -9,6 +9,8 @@ defaults:
   - default
   - _self_
 
+name: thesis
+
 n_points: 5
 K_u: 0.08333333333333333   # 1/12
 K_U: 0.01

@@ -2,6 +2,7 @@
 # members (a list is assigned in order and repeats over larger formations; a
 # scalar applies to all), K1_c: V_c's. K2: magnitude, signed + for members
 # ahead of V_c and - behind (or a per-member list).
+name: default           # a label for results (the preset), not a setting
 enabled: true
 error: along_track   # along_track | ekc (the thesis's E_kc)
 t1: 0.4

@@ -14,6 +14,8 @@ defaults:
   - default
   - _self_
 
+name: thesis
+
 error: ekc
 K1: [2.8, 2.9, 3.1]
 K1_c: 2.9
