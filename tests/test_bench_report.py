@@ -480,3 +480,71 @@ def test_configuration_studies_are_shown_beside_the_defaults(tmp_path):
     rows = _table(sec, "scenario")
     assert rows["nominal"]["status"] == "ok" and rows["nominal"]["max formation error (m)"] == "0.0251"
     assert rows["disturbance"]["status"] == "off" and rows["disturbance"]["reached end"] == "no"
+
+
+# ---------------------------------------------------------------- trade-off
+def _tradeoff_sweep(d):
+    """A 2 x 2 (N, H) lgl map for two solvers on both cases, one failed and one off point, and
+    a robustness study of two controllers."""
+    grid = {  # (solver, N, H): (nominal error, nominal step median, status)
+        ("ipopt", 5, 0.5): (0.020, 0.010, "ok"), ("ipopt", 7, 0.5): (0.015, 0.014, "ok"),
+        ("ipopt", 5, 1.0): (0.030, 0.012, "ok"), ("ipopt", 7, 1.0): (0.012, 0.020, "ok"),
+        ("rti_daqp", 5, 0.5): (0.025, 0.001, "ok"), ("rti_daqp", 7, 0.5): (0.019, 0.002, "ok"),
+        ("rti_daqp", 5, 1.0): (0.600, 0.003, "off"), ("rti_daqp", 7, 1.0): (None, None, "failed"),
+    }
+    for (solver, N, H), (err, t, status) in grid.items():
+        for scenario, k in (("nominal", 1.0), ("disturbance", 5.0)):
+            _job(d, f"study-map_n-{N}_h-{H}_{solver}_{scenario}", study="map", experiment="tradeoff",
+                 solver=solver, n_points=N, horizon_m=H, scenario=scenario, status=status,
+                 formation_err_max_m=None if err is None else err * k, step_time_median_s=t,
+                 step_time_max_s=None if t is None else 3 * t, rt_violations=0, solver_unconverged=0,
+                 error="solver failed" if status == "failed" else None)
+    for name in ("default", "thesis"):
+        for mass in (0.8, 1.2):
+            for noise in (0.0, 0.01):
+                err = 0.01 * mass + (0.03 if name == "thesis" else 0.0) + noise * 3
+                _job(d, f"study-robustness_{name}_{mass}_{noise}",
+                     study="robustness" if name == "default" else "robustness_thesis", experiment="tradeoff",
+                     mpc_name=name, updater_name=name, mass_scale=mass, drag_scale=1.0, position_noise_m=noise,
+                     formation_err_max_m=err, first_step_over_bound=None if err <= 0.05 else 40,
+                     step_time_median_s=0.01)
+    return d
+
+
+def test_pareto_front_and_distance():
+    from bench.report import tradeoff as to
+
+    P = lambda t, e, st="ok": to.Point("s", "lgl", 5, 0.5, "nominal",  # noqa: E731
+                                       {"status": st, to.ERR: e, to.TIME: t})
+    a, b, c, dom, off = P(1, 0.05), P(2, 0.02), P(4, 0.01), P(3, 0.04), P(0.5, 0.001, "off")
+    fr = to.front([a, b, c, dom, off])
+    assert fr == [a, b, c]                                  # dominated and off points are not on it
+    assert to.distance_to_front(b, fr) == (1.0, 1.0)
+    e, t = to.distance_to_front(dom, fr)                    # at t = 3 the front reaches 0.02; 0.04 needs t = 2
+    assert e == pytest.approx(2.0) and t == pytest.approx(1.5)
+
+
+def test_tradeoff_section(tmp_path):
+    md = build([_tradeoff_sweep(tmp_path / "sweep")]).read_text()
+    sec = md.split("## 9. Trade-off")[1].split("\n## ")[0]
+    assert "16 points (12 ok, 2 off, 2 failed)" in sec
+    nominal = sec.split("### Pareto-optimal configurations, nominal")[1].split("###")[0]
+    rows = _table(nominal, "solver")
+    # the front: rti_daqp N=5 H=0.5 (1 ms, 0.025), rti N=7 (2 ms, 0.019), ipopt N=7 H=1.0 (20 ms, 0.012);
+    # ipopt N=7 H=0.5 (14 ms, 0.015) too
+    fr = [line for line in nominal.splitlines() if line.startswith("| ") and "solver" not in line and "---" not in line]
+    assert len(fr) == 4 and rows["rti_daqp"]["status"] == "ok"
+    assert "- **rti_daqp** (2 of 4 configurations within the bound): fastest lgl N=5 H=0.5 m: nominal 0.0250 m" in sec
+    assert "- **ipopt** (4 of 4 configurations within the bound)" in sec
+    assert ("nominal, thesis's choice (lgl, N = 5, H = 0.5 m): ipopt 0.0200 m at 10.0 ms (1.05× the front's "
+            "error at its time, 5.00× the front's time at its error); rti_daqp 0.0250 m at 1.00 ms (on the front)") in sec
+    assert "figures/tradeoff_pareto.png" in sec and "figures/tradeoff_heat_rti_daqp.png" in sec
+    assert (tmp_path / "sweep" / "figures" / "tradeoff_heat_ipopt.png").stat().st_size > 0
+    rob = sec.split("### Robustness to model mismatch")[1]
+    assert "- mpc=thesis: worst 0.0720 m (ok) at mass 1.2, drag 1, noise 10 mm; 2 of 4 runs leave 5 cm" in rob
+    assert "- mpc=default: worst 0.0420 m" in rob and "0 of 4 runs leave 5 cm" in rob
+    assert re.search(r"\| never\s+\|", rob) and re.search(r"\| 40\s+\|", rob)
+
+
+def test_no_tradeoff_section_without_its_studies(report):
+    assert "Trade-off" not in report[1]

@@ -11,7 +11,7 @@ import pandas as pd
 from bench import records as rec
 from bench import rerun_log
 
-from . import figures, fmt, load, studies, tables, thesis
+from . import figures, fmt, load, studies, tables, thesis, tradeoff
 
 REPORT_FILE = "REPORT.md"
 FIG_DIR = "figures"
@@ -590,9 +590,53 @@ def section_configurations(ctx: Ctx) -> str:
     return "\n".join(out) if found else ""
 
 
+def section_tradeoff(ctx: Ctx) -> str:
+    """Shown only when the sweeps hold the trade-off experiment's studies."""
+    pts = tradeoff.points(ctx.df)
+    robust = tradeoff.robustness_groups(ctx.df)
+    if not pts and not robust:
+        return ""
+    out = ["## 9. Trade-off: collocation points, horizon, node family and solver", ""]
+    if pts:
+        rows = tradeoff._of_studies(ctx.df, tradeoff.MAP_STUDIES)
+        fr = {s: tradeoff.front([p for p in pts if p.scenario == s]) for s in tradeoff.SCENARIOS}
+        out += [_machines_line(rows), "",
+                "One point per configuration (solver, node family, N, H) and scenario (`+experiment=tradeoff`: "
+                "the lgl family on the full N × H grid, cgl and lgr on a sub-grid; see its config). Accuracy is the "
+                "max vector formation error over the run, time the median controller step (measurement to "
+                "inputs). " + tradeoff.outcome_counts(pts), "",
+                ctx.image(tradeoff.pareto_figure(pts, ctx.fig("tradeoff_pareto")),
+                          "max formation error vs median step time, Pareto front, thesis's choice and default"), ""]
+        for scenario in tradeoff.SCENARIOS:
+            if fr[scenario]:
+                out += [f"### Pareto-optimal configurations, {scenario}", "",
+                        fmt.table(tradeoff.point_rows(fr[scenario])), ""]
+        out += ["### Best configuration per solver under the 5 cm bound", "",
+                "Within the bound: the nominal case completes inside 5 cm with every step under Ts, and the "
+                "disturbance case completes.", "", *tradeoff.best_lines(pts), "",
+                "### The thesis's choice and the default against the front", "", *tradeoff.choice_lines(pts), "",
+                "### Heatmaps over (N, H), lgl", "",
+                "Cells: the value, or the status of a run that did not complete; `*` unconverged solves, "
+                "`!` steps over Ts.", ""]
+        for solver in sorted({p.solver for p in pts}):
+            out += [ctx.image(tradeoff.heatmap_figure(pts, solver, ctx.fig(f"tradeoff_heat_{solver}")),
+                              f"{solver}: error and time over N and H"), ""]
+        out += ["### What the map says", "", " ".join(tradeoff.summary_lines(pts)), ""]
+    if robust:
+        rows = pd.concat([g.rows for g in robust], ignore_index=True)
+        out += ["### Robustness to model mismatch", "", _machines_line(rows), "",
+                "The nominal case with the plant's mass and drag scaled against the controller's model, and "
+                "Gaussian noise on the measured positions (seeded); the errors are of the true state.", "",
+                *tradeoff.worst_lines(robust), "",
+                fmt.table(tradeoff.robustness_rows(robust)), "",
+                ctx.image(tradeoff.robustness_figure(robust, ctx.fig("tradeoff_robustness")),
+                          "max formation error vs plant mass and drag scale")]
+    return "\n".join(out)
+
+
 BODY = (section_sizes, section_offset,
         *(partial(section_study, spec=spec) for spec in STUDIES),
-        section_cases, section_configurations, section_speed, section_scaling, section_runs)
+        section_cases, section_configurations, section_speed, section_scaling, section_tradeoff, section_runs)
 
 
 def build(dirs, out: Path | None = None) -> Path:

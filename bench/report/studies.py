@@ -52,6 +52,12 @@ def show(column: str, v) -> str:
     return f"{column}={v}"
 
 
+def text(values: pd.Series | pd.DataFrame):
+    """Values as str for keys and comparisons; a missing value (a key older records lack)
+    is the text "nan", never a missing key (pandas 3 keeps NaN through astype(str))."""
+    return values.astype(object).where(values.notna(), "nan").astype(str)
+
+
 def identity(df: pd.DataFrame) -> list[str]:
     return [c for c in IDENTITY if c in df.columns]
 
@@ -59,7 +65,7 @@ def identity(df: pd.DataFrame) -> list[str]:
 def varying(df: pd.DataFrame, exclude=()) -> list[str]:
     """Identity columns whose value differs between the rows of ``df``."""
     return [c for c in identity(df) if c not in exclude and c not in LABEL_SKIP
-            and df[c].astype(str).nunique(dropna=False) > 1]
+            and text(df[c]).nunique(dropna=False) > 1]
 
 
 def runs(df: pd.DataFrame, scenario: str | None = None) -> pd.DataFrame:
@@ -103,7 +109,7 @@ def group(df: pd.DataFrame, by: list[str] | None = None) -> list[Group]:
     by = identity(df) if by is None else [c for c in by if c in df.columns]
     if df.empty:
         return []
-    keyed = df.assign(**{f"_k_{c}": df[c].astype(str) for c in by})
+    keyed = df.assign(**{f"_k_{c}": text(df[c]) for c in by})
     out = []
     for _, rows in keyed.groupby([f"_k_{c}" for c in by] or [pd.Series(0, df.index)], sort=True):
         rows = rows.drop(columns=[f"_k_{c}" for c in by])
@@ -134,8 +140,8 @@ def matched(sel: pd.DataFrame, column: str) -> pd.DataFrame:
     others = [c for c in identity(sel) if c not in (column, "scenario", "task")]
     if not others:
         return sel
-    key = sel[others].astype(str).agg("|".join, axis=1)
-    counts = sel[column].astype(str).groupby(key).nunique()
+    key = text(sel[others]).agg("|".join, axis=1)
+    counts = text(sel[column]).groupby(key).nunique()
     return sel[key.map(counts).ge(2)]
 
 
@@ -197,7 +203,7 @@ def ratio_to(df: pd.DataFrame, g: Group, key: str = "solve_time_median_s",
     if ref.empty or key not in ref.columns:
         return None
     cols = [c for c in identity(df) if c != "solver"]
-    ref_key = ref[cols].astype(str).agg("|".join, axis=1) + "|" + ref["_sweep"].astype(str)
+    ref_key = text(ref[cols]).agg("|".join, axis=1) + "|" + ref["_sweep"].astype(str)
     ratios = []
     for _, r in g.rows.iterrows():
         mine = pd.to_numeric(pd.Series([r.get(key)]), errors="coerce").iloc[0]
