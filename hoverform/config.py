@@ -274,7 +274,7 @@ class UpdaterConfig:
     t1: float = 0.4
     t2: float = 0.1
     K1: tuple | float = (2.8, 2.9, 3.1)
-    K1_c: float = 3.0
+    K1_c: float = 3.5    # line start (V_c slows to 0.65 in the slow band): 0.555 m to 5 cm; 3.0: 0.679 m
     K2: tuple | float = 10.0
     slow_shape: bool = True
     factor_min: float = 0.5

@@ -57,7 +57,8 @@ def test_line_start_converges_into_the_bound():
     r = run("line_start")
     s = r.summary
     assert s["status"] == "ok" and s["reached_end"]
-    assert s["converge_length_vector_m"] < 0.70                       # thesis: 0.6314 m (E_kc); measured 0.63
+    assert s["converge_length_vector_m"] <= 0.6314     # the thesis (E_kc) as the target; measured 0.555 m
+    assert s["converge_length_m"] <= 0.6314            # E_kc, as the thesis measures it
     late = r.steps[(r.steps.craft > 0) & (r.steps.step > r.steps.step.max() / 3)]
     assert late.ekc.abs().max() < BOUND
 

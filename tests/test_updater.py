@@ -111,5 +111,5 @@ def test_gain_validation():
         updater.gains(UpdaterConfig(error="ekc", K2=(10.0, 10.0, -10.0)), F.k2_signs())  # V2 is behind
     with pytest.raises(ConfigError, match="K2"):
         updater.gains(UpdaterConfig(K2=(10.0, -10.0)), F.k2_signs())
-    g = updater.gains(UpdaterConfig(K1=(2.0,)), np.ones(5))
+    g = updater.gains(UpdaterConfig(K1=(2.0,), K1_c=3.0), np.ones(5))
     assert np.allclose(g.K1, [3.0, 2, 2, 2, 2, 2])
