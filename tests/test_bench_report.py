@@ -539,6 +539,10 @@ def test_tradeoff_section(tmp_path):
     assert ("nominal, thesis's choice (lgl, N = 5, H = 0.5 m): ipopt 0.0200 m at 10.0 ms (1.05× the front's "
             "error at its time, 5.00× the front's time at its error); rti_daqp 0.0250 m at 1.00 ms (on the front)") in sec
     assert "figures/tradeoff_pareto.png" in sec and "figures/tradeoff_heat_rti_daqp.png" in sec
+    said = sec.split("### What the map says")[1].split("###")[0]
+    assert "node spacing H / (N - 1) below 0.167 m meets the bound (4 of 4); at or above it 2 of 4 do." in said
+    assert "In the nominal case the thesis's choice is on the front for rti_daqp (of 2)." in said
+    assert ("picks rti_daqp lgl N=5 H=0.5 m; with a full NLP solver, ipopt lgl N=5 H=0.5 m." in said)
     assert (tmp_path / "sweep" / "figures" / "tradeoff_heat_ipopt.png").stat().st_size > 0
     rob = sec.split("### Robustness to model mismatch")[1]
     assert "- mpc=thesis: worst 0.0720 m (ok) at mass 1.2, drag 1, noise 10 mm; 2 of 4 runs leave 5 cm" in rob

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from . import fmt, studies
 
@@ -236,6 +237,10 @@ def summary_lines(pts: list[Point]) -> list[str]:
         out.append(f"Within the bound the fastest configuration is {fastest.name()} "
                    f"({fmt.num(fastest.err)} m at {fmt.ms(fastest.time)} ms per step) and the most accurate "
                    f"{accurate.name()} ({fmt.num(accurate.err)} m at {fmt.ms(accurate.time)} ms).")
+    spacing = spacing_line(pts)
+    if spacing:
+        out.append(spacing)
+    out += verdict_lines(pts)
     for solver in sorted({p.solver for p in pts}):
         nom = [p for p in pts if p.solver == solver and p.scenario == "nominal" and p.ok and p.nodes == "lgl"]
         if len(nom) >= 4:
@@ -243,6 +248,51 @@ def summary_lines(pts: list[Point]) -> list[str]:
             h_corr = _spearman([p.H for p in nom], [p.err for p in nom])
             out.append(f"{solver} (lgl, nominal): rank correlation of step time with N {n_corr:+.2f}, "
                        f"of error with H {h_corr:+.2f}.")
+    return out
+
+
+def _meets(p: Point) -> bool:
+    return p.ok and p.err <= BOUND
+
+
+def spacing_line(pts: list[Point]) -> str:
+    """The node spacing H / (N - 1) up to which every nominal configuration (all solvers and
+    families) meets the bound, and the spacing of the closest one that does not."""
+    nom = [p for p in pts if p.scenario == "nominal"]
+    if not nom:
+        return ""
+    gap = lambda p: p.H / (p.N - 1)  # noqa: E731
+    bad = sorted(gap(p) for p in nom if not _meets(p))
+    good = [gap(p) for p in nom if _meets(p)]
+    if not bad:
+        return f"Every nominal configuration meets the bound (node spacing up to {max(good):.3g} m)."
+    below = [g for g in good if g < bad[0]]
+    above = [g for g in good if g >= bad[0]]
+    return (f"In the nominal case every configuration with a node spacing H / (N - 1) below {bad[0]:.3g} m meets "
+            f"the bound ({len(below)} of {len(below)}); at or above it {len(above)} of {len(above) + len(bad)} do.")
+
+
+def verdict_lines(pts: list[Point]) -> list[str]:
+    """Does the map support the thesis's choice, and what should a user pick."""
+    out = []
+    for scenario in SCENARIOS:
+        sp = [p for p in pts if p.scenario == scenario]
+        fr = front(sp)
+        mine = [p for p in sp if p.is_choice(THESIS_CHOICE)]
+        if not mine or not fr:
+            continue
+        on = [p.solver for p in mine if p in fr]
+        out.append(f"In the {scenario} case the thesis's choice is on the front for "
+                   f"{', '.join(on) if on else 'no solver'} (of {len(mine)}).")
+    ok = within_bound(pts)
+    if ok:
+        nlp = [nd for nd in ok if nd[0].solver != "rti_daqp"]
+        pick = min(ok, key=lambda nd: nd[0].time)[0]
+        line = (f"A user who needs the bound at the least time per step picks {pick.name()}; ")
+        if nlp:
+            best_nlp = min(nlp, key=lambda nd: nd[0].time)[0]
+            line += f"with a full NLP solver, {best_nlp.name()}."
+        out.append(line)
     return out
 
 
@@ -288,7 +338,11 @@ def pareto_figure(pts: list[Point], path: Path) -> Path | None:
         ax.axhline(BOUND, color="r", ls="--", lw=0.9, label="5 cm bound")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel("median controller step time (s)")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{1e3 * v:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.yaxis.set_minor_formatter(NullFormatter())
+        ax.set_xlabel("median controller step time (ms)")
         ax.set_ylabel("max vector formation error (m)")
         ax.set_title(f"{scenario}: {sum(p.ok for p in sp)} completed, "
                      f"{sum(p.status == 'off' for p in sp)} off, {sum(p.status == 'failed' for p in sp)} failed")
