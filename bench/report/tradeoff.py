@@ -356,7 +356,7 @@ def pareto_figure(pts: list[Point], path: Path) -> Path | None:
         ax.scatter([], [], marker="x", color="k", label="off")
         ax.scatter([], [], marker="x", color="red", label="failed")
         ax.plot([], [], color="k", lw=1.0, label="Pareto front (completed)")
-        ax.legend(fontsize=7, ncols=2)
+        ax.legend(fontsize=7, ncols=4, loc="upper center", bbox_to_anchor=(0.5, -0.12))
     return _save(fig, path)
 
 

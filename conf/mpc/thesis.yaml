@@ -3,8 +3,8 @@
 # retune K_u, K_U, K_dd and N for the MVWT craft). The transcription is the
 # library's (node 0 not collocated: B-8's residual there makes a slow craft
 # under-act; mpc.collocate_initial=true restores it); with velocity_updater=thesis
-# it completes the nominal and line-start cases (ipopt, sqp) and the
-# disturbance case with ipopt (sqp: off; report, thesis_config study).
+# it completes the nominal, disturbance and line-start cases with ipopt and sqp
+# (report, thesis_config study).
 defaults:
   - default
   - _self_
