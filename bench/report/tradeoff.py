@@ -225,11 +225,12 @@ def outcome_counts(pts: list[Point]) -> str:
 def summary_lines(pts: list[Point]) -> list[str]:
     """What the map says, in numbers (the section's paragraph)."""
     out = []
-    short = [p for p in pts if p.H == min(q.H for q in pts)]
-    bad_short = [p for p in short if not p.ok or not p.err <= BOUND]
-    if short:
-        out.append(f"At the shortest horizon (H = {short[0].H:g} m) {len(bad_short)} of {len(short)} points "
-                   f"miss the bound or do not complete.")
+    nom = [p for p in pts if p.scenario == "nominal"]
+    for H in sorted({p.H for p in nom}):
+        at = [p for p in nom if p.H == H]
+        bad = [p for p in at if not _meets(p)]
+        out.append(f"Nominal, H = {H:g} m: {len(at) - len(bad)} of {len(at)} configurations meet the bound"
+                   + (f" (misses at N = {', '.join(map(str, sorted({p.N for p in bad})))})." if bad else "."))
     ok = within_bound(pts)
     if ok:
         fastest = min(ok, key=lambda nd: nd[0].time)[0]
