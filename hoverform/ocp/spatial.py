@@ -23,7 +23,9 @@ the input at node 0 is then the input polynomial's value at s_0.
 Heading bound: near s' = sdot_min one metre of path takes a long time, and
 after a hard push the plan could spin the craft in place (measured: e up to
 9 rad at the nodes, found by the safety property test). |e| <= pi at the free
-nodes rules that out; it is never active in the thesis cases.
+nodes rules that out. It is never active in the thesis cases, but IPOPT's
+barrier sees every finite bound: its plans move within the solver's tolerance
+(first thrust of the thesis configuration 1.0999 -> 1.0979 N).
 
 The last term (beyond the thesis; ``K_dd = 0`` gives eq. 3-5 exactly) weighs the
 lateral rate d' = dd/ds against the reference's: it damps the lateral motion,
