@@ -598,7 +598,7 @@ def section_tradeoff(ctx: Ctx) -> str:
         return ""
     out = ["## 9. Trade-off: collocation points, horizon, node family and solver", ""]
     if pts:
-        rows = tradeoff._of_studies(ctx.df, tradeoff.MAP_STUDIES)
+        rows = tradeoff.of_studies(ctx.df, tradeoff.MAP_STUDIES)
         fr = {s: tradeoff.front([p for p in pts if p.scenario == s]) for s in tradeoff.SCENARIOS}
         out += [_machines_line(rows), "",
                 "One point per configuration (solver, node family, N, H) and scenario (`+experiment=tradeoff`: "

@@ -83,7 +83,7 @@ def _float(v) -> float:
         return float("nan")
 
 
-def _of_studies(df: pd.DataFrame, names) -> pd.DataFrame:
+def of_studies(df: pd.DataFrame, names) -> pd.DataFrame:
     if df.empty or "study" not in df.columns:
         return df.iloc[:0]
     return studies.runs(df[df["study"].astype(str).isin(names)])
@@ -91,7 +91,7 @@ def _of_studies(df: pd.DataFrame, names) -> pd.DataFrame:
 
 def points(df: pd.DataFrame) -> list[Point]:
     """Every (configuration, scenario) of the map studies, over the repeats of each."""
-    sel = _of_studies(df, MAP_STUDIES)
+    sel = of_studies(df, MAP_STUDIES)
     if sel.empty:
         return []
     out = []
@@ -427,7 +427,7 @@ ROBUST_KEY = ("mpc_name", "updater_name", "mass_scale", "drag_scale", "position_
 
 
 def robustness_groups(df: pd.DataFrame) -> list[studies.Group]:
-    sel = _of_studies(df, ROBUSTNESS_STUDIES)
+    sel = of_studies(df, ROBUSTNESS_STUDIES)
     if sel.empty or not set(ROBUST_KEY) <= set(sel.columns):
         return []
     gs = studies.group(sel, list(ROBUST_KEY))
