@@ -84,6 +84,7 @@ def _float(v) -> float:
 
 
 def of_studies(df: pd.DataFrame, names) -> pd.DataFrame:
+    """The closed-loop records of the studies ``names`` (by the record's ``study``)."""
     if df.empty or "study" not in df.columns:
         return df.iloc[:0]
     return studies.runs(df[df["study"].astype(str).isin(names)])
