@@ -21,6 +21,7 @@ counted apart from the failures.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -103,9 +104,10 @@ class _MPC:
                     status=res.status, result=result, rescued=res.rescued,
                     timing={"t_params": t_params, "t_solve": res.solve_time, "t_extract": t2 - t1})
 
-    def _solve(self, p: np.ndarray, x0: np.ndarray, cold: np.ndarray | None = None) -> SolveResult:
-        """One solve (or one per block). A failure is solved once more from ``cold`` (when the
-        first start was another point), as the full NLP when the solver is a real-time iteration."""
+    def _solve(self, p: np.ndarray, x0: np.ndarray, cold: Callable[[], np.ndarray] | None = None) -> SolveResult:
+        """One solve (or one per block). A failure is solved once more from ``cold()`` (None: ``x0``
+        is the cold guess already), as the full NLP when the solver is a real-time iteration.
+        The cold guess is only made when it is needed, off the hot path."""
         res = self._solve_once(self.solver, p, x0)
         if res.success and res.finite:
             return res
@@ -114,9 +116,9 @@ class _MPC:
             if self.rescue is None:
                 self.rescue = make_solver(SolverConfig(name="ipopt", max_iter=self.solver.cfg.max_iter))
                 self.rescue.build(self.ocp.nlp)
-            again, what = self._solve_once(self.rescue, p, x0 if cold is None else cold), "full NLP"
-        elif cold is not None and not np.array_equal(cold, x0):
-            again, what = self._solve_once(self.solver, p, cold), "cold start"
+            again, what = self._solve_once(self.rescue, p, x0 if cold is None else cold()), "full NLP"
+        elif cold is not None:
+            again, what = self._solve_once(self.solver, p, cold()), "cold start"
         if again is None:
             return res
         again.solve_time += res.solve_time
@@ -191,10 +193,10 @@ class SpatialMPC(_MPC):
         shifted = self._shifted(s_nodes, H)      # the warm guess, and the fallback plan either way
         if shifted is not None:
             shifted[0][:, 0, :] = xi0
-        cold = self.cold_guess(xi0, uref)
-        x0 = self.ocp.pack(*shifted) if self.mpc.warm_start and shifted else cold
+        warm = self.mpc.warm_start and shifted
+        x0 = self.ocp.pack(*shifted) if warm else self.cold_guess(xi0, uref)
         t_params = time.perf_counter() - t_start
-        res = self._solve(p, x0, cold)
+        res = self._solve(p, x0, (lambda: self.cold_guess(xi0, uref)) if warm else None)
         plan = self._finish(res, t_params, s_nodes, shifted, state)
         plan.stalled = self.stalled.copy()
         return plan
@@ -259,16 +261,20 @@ class TemporalMPC(_MPC):
         shifted = self._shifted(tn, T)
         if shifted is not None:
             shifted[0][:, 0, :] = x0
-        xs = np.repeat(x0[:, None, :], coll.n, axis=1)
-        Us = np.zeros((n, coll.n, 2))
-        Us[..., 0] = self.vp.du * u
-        cold = self.ocp.pack(xs, Us)
-        guess = self.ocp.pack(*shifted) if self.mpc.warm_start and shifted else cold
+        warm = self.mpc.warm_start and shifted
+        guess = self.ocp.pack(*shifted) if warm else self.cold_guess(x0, u)
         t_params = time.perf_counter() - t_start
-        res = self._solve(p, guess, cold)
+        res = self._solve(p, guess, (lambda: self.cold_guess(x0, u)) if warm else None)
         plan = self._finish(res, t_params, tn, shifted, state)
         plan.stalled = self.stalled.copy()
         return plan
+
+    def cold_guess(self, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Hold the measured state over the horizon, thrust for the reference speed u (n, N)."""
+        xs = np.repeat(x0[:, None, :], self.ocp.N, axis=1)
+        Us = np.zeros((self.n_craft, self.ocp.N, 2))
+        Us[..., 0] = self.vp.du * u
+        return self.ocp.pack(xs, Us)
 
     def horizon_xy(self, t_nodes, xs):
         return xs[..., :2]
