@@ -599,7 +599,7 @@ def section_tradeoff(ctx: Ctx) -> str:
     out = ["## 9. Trade-off: collocation points, horizon, node family and solver", ""]
     if pts:
         rows = tradeoff.of_studies(ctx.df, tradeoff.MAP_STUDIES)
-        fr = {s: tradeoff.front([p for p in pts if p.scenario == s]) for s in tradeoff.SCENARIOS}
+        fronts = tradeoff.by_scenario(pts)
         out += [_machines_line(rows), "",
                 "One point per configuration (solver, node family, N, H) and scenario (`+experiment=tradeoff`: "
                 "the lgl family on the full N × H grid, cgl and lgr on a sub-grid; see its config). Accuracy is the "
@@ -607,10 +607,10 @@ def section_tradeoff(ctx: Ctx) -> str:
                 "inputs). " + tradeoff.outcome_counts(pts), "",
                 ctx.image(tradeoff.pareto_figure(pts, ctx.fig("tradeoff_pareto")),
                           "max formation error vs median step time, Pareto front, thesis's choice and default"), ""]
-        for scenario in tradeoff.SCENARIOS:
-            if fr[scenario]:
+        for scenario, (_, fr) in fronts.items():
+            if fr:
                 out += [f"### Pareto-optimal configurations, {scenario}", "",
-                        fmt.table(tradeoff.point_rows(fr[scenario])), ""]
+                        fmt.table(tradeoff.point_rows(fr)), ""]
         out += ["### Best configuration per solver under the 5 cm bound", "",
                 "Within the bound: the nominal case completes inside 5 cm with every step under Ts, and the "
                 "disturbance case completes.", "", *tradeoff.best_lines(pts), "",

@@ -116,6 +116,16 @@ def front(pts: list[Point]) -> list[Point]:
     return out
 
 
+def by_scenario(pts: list[Point]) -> dict[str, tuple[list[Point], list[Point]]]:
+    """{scenario: (its points, its front)} for the scenarios that have points, in SCENARIOS order."""
+    out = {}
+    for scenario in SCENARIOS:
+        sp = [p for p in pts if p.scenario == scenario]
+        if sp:
+            out[scenario] = (sp, front(sp))
+    return out
+
+
 def distance_to_front(p: Point, fr: list[Point]) -> tuple[float, float]:
     """(error ratio, time ratio) of ``p`` to the front: its error over the front's best error
     at no more time, and its time over the front's least time at no more error (1, 1: on it)."""
@@ -191,11 +201,7 @@ def _describe(nom: Point, dist: Point | None) -> str:
 def choice_lines(pts: list[Point]) -> list[str]:
     """Where the thesis's choice and the default sit against the front, per scenario and solver."""
     out = []
-    for scenario in SCENARIOS:
-        sp = [p for p in pts if p.scenario == scenario]
-        fr = front(sp)
-        if not sp:
-            continue
+    for scenario, (sp, fr) in by_scenario(pts).items():
         for label, choice in (("thesis's choice (lgl, N = 5, H = 0.5 m)", THESIS_CHOICE),
                               ("default (lgl, N = 7, H = 0.5 m)", DEFAULT_CHOICE)):
             parts = []
@@ -277,9 +283,7 @@ def spacing_line(pts: list[Point]) -> str:
 def verdict_lines(pts: list[Point]) -> list[str]:
     """Does the map support the thesis's choice, and what should a user pick."""
     out = []
-    for scenario in SCENARIOS:
-        sp = [p for p in pts if p.scenario == scenario]
-        fr = front(sp)
+    for scenario, (sp, fr) in by_scenario(pts).items():
         mine = [p for p in sp if p.is_choice(THESIS_CHOICE)]
         if not mine or not fr:
             continue
@@ -314,11 +318,10 @@ def pareto_figure(pts: list[Point], path: Path) -> Path | None:
     the thesis's choice (star) and the default (diamond)."""
     if not pts:
         return None
-    scen = [s for s in SCENARIOS if any(p.scenario == s for p in pts)]
+    scen = by_scenario(pts)
     fig = Figure(figsize=(6.2 * len(scen), 5.4), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(scen)))
-    for ax, scenario in zip(axes, scen):
-        sp = [p for p in pts if p.scenario == scenario]
+    for ax, (scenario, (sp, fr)) in zip(axes, scen.items()):
         top = max([p.err for p in sp if np.isfinite(p.err)] + [BOUND]) * 1.5
         for p in sp:
             m, c = SOLVER_MARKERS.get(p.solver, "o"), FAMILY_COLORS.get(p.nodes, "C7")
@@ -329,7 +332,6 @@ def pareto_figure(pts: list[Point], path: Path) -> Path | None:
                 y = p.err if np.isfinite(p.err) else top
                 ax.scatter(p.time if np.isfinite(p.time) else np.nan, y, marker="x", s=36,
                            color="k" if p.status == "off" else "red", zorder=3)
-        fr = front(sp)
         if fr:
             ax.step([p.time for p in fr], [p.err for p in fr], where="post", color="k", lw=1.0, zorder=2)
         for choice, mk, label in ((THESIS_CHOICE, "*", "thesis's choice (lgl, N=5, H=0.5)"),
