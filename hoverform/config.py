@@ -229,7 +229,7 @@ class MpcConfig:
     K_p: float = 1.0
     sdot_min: float = 0.01
     decomposition: str = "central"
-    collocate_initial: bool = False
+    collocate_initial: bool | None = None
     input_scale: str = "actuator"
 
     def __post_init__(self):
@@ -242,7 +242,8 @@ class MpcConfig:
             check_real("mpc.time_horizon", self.time_horizon, positive=True)
         check_real("mpc.sample_time", self.sample_time, positive=True)
         check_bool("mpc.warm_start", self.warm_start)
-        check_bool("mpc.collocate_initial", self.collocate_initial)
+        if self.collocate_initial is not None:
+            check_bool("mpc.collocate_initial", self.collocate_initial)
         if self.collocate_initial and self.nodes in ("lg", "radau"):
             raise ConfigError("mpc.collocate_initial", True, f"mpc.nodes={self.nodes} has no collocation point "
                               "at the initial node (its node 0 only carries the initial state)")
@@ -251,6 +252,17 @@ class MpcConfig:
             check_real(f"mpc.{name}", getattr(self, name), nonneg=True)
         check_real("mpc.sdot_min", self.sdot_min, positive=True)
         check_choice("mpc.decomposition", self.decomposition, DECOMPOSITIONS)
+
+    @property
+    def collocates_initial(self) -> bool:
+        """Whether node 0 carries a collocation residual: ``collocate_initial``, or, when
+        that is None, each formulation's measured choice: not in space (its stiff dynamics at
+        low progress speed tie the first input to the slope at a fixed state, issue 9), but
+        in time (left free, the applied input is only smoothed: a 16-member grid then
+        oscillates, 0.247 m against 0.007 m) where the family has a node-0 point."""
+        if self.collocate_initial is not None:
+            return self.collocate_initial
+        return self.formulation == "time" and self.nodes not in ("lg", "radau")
 
 
 @dataclass(frozen=True)

@@ -150,10 +150,11 @@ class Path:
         """Path heading psi_r(s) in rad, continuous along the path (not wrapped)."""
         return self.pose(s)[2]
 
-    def curvature(self, s):
-        """Signed curvature kappa(s) in 1/m (> 0 turning left)."""
-        _, idx = self._locate(s)
-        return self._kappa[idx]
+    def curvature(self, s, side: str = "right"):
+        """Signed curvature kappa(s) in 1/m (> 0 turning left); at a switch point the
+        value of the segment after it (``side="right"``) or before it (``"left"``)."""
+        s_arr = self._locate(s)[0]
+        return self._kappa[np.searchsorted(self.switch_points[1:-1], s_arr, side=side)]
 
     def normal(self, s) -> np.ndarray:
         """Unit left normal n(s) = (-sin psi, cos psi), shape s.shape + (2,)."""

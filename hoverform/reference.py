@@ -53,6 +53,16 @@ def smoothstep(xk: np.ndarray, yk: np.ndarray, x: np.ndarray) -> np.ndarray:
     return yk[i] + (yk[i + 1] - yk[i]) * t * t * (3.0 - 2.0 * t)
 
 
+def interp_sided(x: np.ndarray, xp: np.ndarray, fp: np.ndarray, left: np.ndarray) -> np.ndarray:
+    """np.interp for a non-decreasing xp that repeats an abscissa at a jump: at such an
+    x, the value before the jump where ``left`` and after it elsewhere."""
+    j = np.where(left, np.searchsorted(xp, x, side="left"), np.searchsorted(xp, x, side="right")) - 1
+    j = np.clip(j, 0, len(xp) - 2)
+    dx = xp[j + 1] - xp[j]
+    t = np.clip(np.where(dx > 0.0, (x - xp[j]) / np.where(dx > 0.0, dx, 1.0), 0.0), 0.0, 1.0)
+    return fp[j] + t * (fp[j + 1] - fp[j])
+
+
 def slot_speed_ratio(kappa_c, a: float, b: float):
     """|dp_k/dsigma| of the slot p_k = f(sigma) + Rot(psi_r(sigma)) (a, b), for V_c's
     curvature kappa_c (1/m): sqrt((1 - kappa_c b)^2 + (kappa_c a)^2), dimensionless."""
@@ -92,7 +102,10 @@ class References:
         offsets = np.vstack([np.zeros((1, 2)), formation.offsets])   # craft 0 = V_c
         self.offsets = offsets
         self.grid = max(GRID, path.length / MAX_CELLS)
-        sigma = np.arange(0.0, path.length - formation.extent_ahead - 0.01, self.grid)
+        uniform = np.arange(0.0, path.length - formation.extent_ahead - 0.01, self.grid)
+        sw = path.switch_points[(path.switch_points > 0.0) & (path.switch_points < uniform[-1])]
+        # V_c's switch points are samples: there every slot's velocity jumps (a kink of its path)
+        sigma = np.union1d(uniform, sw)
         n_craft = len(offsets)
         pos, psi = path.position(sigma), path.heading(sigma)
         c, s = np.cos(psi), np.sin(psi)
@@ -118,34 +131,65 @@ class References:
 
     # -- tables ------------------------------------------------------------------
     def _tabulate(self, sigma_knots: np.ndarray, start: int) -> None:
+        """Every table at each craft's nodes: a uniform grid of its own arc length plus,
+        twice each (the values just before and just after), its breaks: where it crosses
+        V_c's switch points in time (its path kinks, u_r jumps) and its own switch points
+        (kappa jumps). Linear interpolation between nodes is then exact at every kink."""
         path, prof, T = self.path, self.profile, self.cfg.transition
         sig = self.sigma[start:]
         u_c = prof.speed(sig)
+        at_switch = np.flatnonzero(np.isin(sig, path.switch_points))
         n_craft = len(self.offsets)
         s_lo = self.s_of_sigma[:, start]
         s_hi = self.s_of_sigma[:, -1]
         M = int(np.ceil((s_hi - s_lo).max() / self.grid)) + 1
         self.s_lo, self.M = s_lo, M
-        grid = s_lo[:, None] + self.grid * np.arange(M)[None, :]
-        self.d_exact = np.empty((n_craft, M))
-        self.d_approx = np.empty((n_craft, M))
-        self.u_r = np.empty((n_craft, M))
-        self.kappa = path.curvature(np.clip(grid, 0.0, path.length))
+        s_top = s_lo + self.grid * (M - 1)          # each craft's last uniform node
+        sk_all = np.maximum.accumulate(self.s_of_sigma[:, start:], axis=1)
+        breaks = [np.unique(np.r_[sk_all[k, at_switch], path.switch_points[
+            (path.switch_points > s_lo[k]) & (path.switch_points < s_top[k])]]) for k in range(n_craft)]
+        nb = max(len(b) for b in breaks)
+        pad = path.length + 1.0                      # past every query: never counted, never read
+        self.breaks = np.full((n_craft, 2 * nb), pad)
+        for k, b in enumerate(breaks):
+            self.breaks[k, :2 * len(b)] = np.repeat(b, 2)
+        self.nodes = np.empty((n_craft, M + 2 * nb))
+        left = np.empty((n_craft, M + 2 * nb), bool)
         for k in range(n_craft):
-            sk = np.maximum.accumulate(self.s_of_sigma[k, start:])
-            dk = self.d_of_sigma[k, start:]
+            x = np.r_[s_lo[k] + self.grid * np.arange(M), self.breaks[k]]
+            first = np.r_[np.zeros(M, bool), np.tile([True, False], nb)]
+            order = np.argsort(x, kind="stable")
+            self.nodes[k], left[k] = x[order], first[order]
+        self._flat_breaks = (self.breaks + self._row_shift(np.arange(n_craft))[:, None]).ravel()
+        self.d_exact = np.empty_like(self.nodes)
+        self.d_approx = np.empty_like(self.nodes)
+        self.u_r = np.empty_like(self.nodes)
+        x_in = np.clip(self.nodes, 0.0, path.length)
+        self.kappa = np.where(left, path.curvature(x_in, side="left"), path.curvature(x_in))
+        ratio_l = ratio_r = None
+        for k in range(n_craft):
+            sk, dk, xk = sk_all[k], self.d_of_sigma[k, start:], self.nodes[k]
             knots = self._knots(sig, sk, sigma_knots)
             d_kn = np.interp(knots, sig, dk)
             s_kn = np.interp(knots, sig, sk)
             if self.cfg.speed == "rigid":
-                u_sig = u_c * slot_speed_ratio(path.curvature(sig), *self.offsets[k])
+                # the slot's speed jumps at V_c's switch points: both sides are samples there
+                kap = path.curvature(sig)
+                ratio_r = slot_speed_ratio(kap, *self.offsets[k])
+                ratio_l = slot_speed_ratio(path.curvature(sig[at_switch], side="left"), *self.offsets[k])
+                xp = np.insert(sk, at_switch, sk[at_switch])
+                fp = np.insert(u_c * ratio_r, at_switch, u_c[at_switch] * ratio_l)
+                self.u_r[k] = interp_sided(xk, xp, fp, left[k])
             else:
                 g_sig = 1.0 - path.curvature(np.clip(sk, 0, path.length)) * dk
-                u_sig = self._speed_at_knots(sig, g_sig, u_c, knots, T)
-            self.d_exact[k] = np.interp(grid[k], sk, dk)
-            self.d_approx[k] = smoothstep(s_kn, d_kn, grid[k])
-            self.u_r[k] = np.interp(grid[k], sk, u_sig)
+                self.u_r[k] = np.interp(xk, sk, self._speed_at_knots(sig, g_sig, u_c, knots, T))
+            self.d_exact[k] = np.interp(xk, sk, dk)
+            self.d_approx[k] = smoothstep(s_kn, d_kn, xk)
         self.d_ref = self.d_exact if self.cfg.offset == "exact" else self.d_approx
+
+    def _row_shift(self, rows: np.ndarray) -> np.ndarray:
+        """Offset that puts each craft's breaks in its own band of one sorted array."""
+        return rows * 4.0 * (self.path.length + 2.0)
 
     def _knots(self, sig, sk, sigma_knots) -> np.ndarray:
         """V_c's switch points and the points where the member crosses a switch (as sigma)."""
@@ -182,15 +226,22 @@ class References:
 
     # -- look-up -------------------------------------------------------------------
     def _lookup(self, table: np.ndarray, s: np.ndarray, craft: np.ndarray | None = None) -> np.ndarray:
-        """Linear interpolation of per-craft tables at own arc lengths s (n_craft, ...)."""
+        """Per-craft tables linearly interpolated at own arc lengths s (n_craft, ...), held
+        constant past their ends. The node below s is the uniform one below it plus the
+        breaks before it (``_tabulate``): found without a search per craft."""
         s = np.asarray(s, float)
         rows = np.arange(table.shape[0]) if craft is None else np.asarray(craft)
-        lo = self.s_lo[rows].reshape((-1,) + (1,) * (s.ndim - 1))
-        x = np.clip((s - lo) / self.grid, 0.0, self.M - 1.000001)
-        i = x.astype(int)
-        f = x - i
-        r = rows.reshape((-1,) + (1,) * (s.ndim - 1))
-        return table[r, i] * (1 - f) + table[r, i + 1] * f
+        shape = (-1,) + (1,) * (s.ndim - 1)
+        lo, r = self.s_lo[rows].reshape(shape), rows.reshape(shape)
+        x = np.clip(s, lo, lo + self.grid * (self.M - 1))
+        i = np.minimum(((x - lo) / self.grid).astype(int), self.M - 2)
+        shift = self._row_shift(r)
+        before = np.searchsorted(self._flat_breaks, x + shift, side="left") - r * self.breaks.shape[1]
+        j = i + before
+        x0, x1 = self.nodes[r, j], self.nodes[r, j + 1]
+        dx = x1 - x0
+        f = np.where(dx > 0.0, (x - x0) / np.where(dx > 0.0, dx, 1.0), 0.0)
+        return table[r, j] * (1.0 - f) + table[r, j + 1] * f
 
     def d_ref_at(self, s, craft=None):
         """Reference lateral offset (m, + left) of each craft at its own arc lengths s."""
@@ -210,9 +261,10 @@ class References:
         position: a member behind its slot while V_c accelerates would
         otherwise be given the slower speed of a point V_c has already passed.
         """
-        x = np.clip((float(sigma) - self.sigma[0]) / self.grid, 0.0, len(self.sigma) - 1.000001)
-        i = int(x)
-        f = x - i
+        sig = self.sigma
+        x = min(max(float(sigma), sig[0]), sig[-1])
+        i = min(int(np.searchsorted(sig, x, side="right")) - 1, len(sig) - 2)
+        f = (x - sig[i]) / (sig[i + 1] - sig[i])
         return self.s_of_sigma[:, i] * (1 - f) + self.s_of_sigma[:, i + 1] * f
 
     def slot_speed(self, sigma: float) -> np.ndarray:

@@ -128,7 +128,7 @@ def test_task_size_writes_nlp_sizes_without_a_closed_loop(mini_sweep):
             assert isinstance(rec[k], int) and rec[k] > 0, k
         assert not (sweep / rec["job_dir"] / records.STEPS_FILE).exists()
     n, m = spatial["n_points"], spatial["n_vehicles"]
-    assert spatial["n_dynamic_eqs"] == 5 * m * (n - 1) and time_["n_dynamic_eqs"] == 6 * m * (n - 1)  # node 0 not collocated
+    assert spatial["n_dynamic_eqs"] == 5 * m * (n - 1) and time_["n_dynamic_eqs"] == 6 * m * n  # node 0 collocated in time only
     assert spatial["formulation"] == "spatial" and time_["formulation"] == "time"
 
 

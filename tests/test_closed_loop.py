@@ -136,8 +136,21 @@ def test_without_the_updater_the_formation_error_integrates():
 def test_time_domain_baseline_flies_the_nominal_case_in_formation():
     r = run("nominal", "ipopt", mpc=MpcConfig(formulation="time")).summary
     assert r["status"] == "ok" and r["reached_end"] and r["solver_failures"] == 0
-    assert r["formation_err_max_m"] < BOUND and r["pos_err_max_m"] < BOUND     # measured 0.0096 m
+    assert r["formation_err_max_m"] < BOUND and r["pos_err_max_m"] < BOUND     # measured 0.0090 m
     assert r["nlp_variables"] == 4 * 7 * 8
+
+
+@pytest.mark.slow
+def test_time_domain_baseline_holds_a_16_member_grid_through_the_turns():
+    """With node 0 uncollocated its input is free but for smoothing: a member of the
+    16-member grid then oscillated in yaw on the scaling path (measured 0.247 m;
+    collocated, the time-domain default: 0.0074 m). ~20 s."""
+    from hoverform.config import FormationConfig
+    cfg = RunConfig(scenario=scenarios.get("scaling"), formation=FormationConfig("grid", 16, 0.6),
+                    solver=SolverConfig(name="ipopt"), mpc=MpcConfig(formulation="time"), max_steps=4000)
+    r = hoverform.run(cfg).summary
+    assert r["status"] == "ok" and r["reached_end"], r["error"]
+    assert r["formation_err_max_m"] < BOUND
 
 
 @settings(max_examples=6, deadline=None, suppress_health_check=list(HealthCheck))

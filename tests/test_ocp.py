@@ -123,3 +123,11 @@ def test_plans_keep_the_heading_error_within_a_half_turn():
     ub = ocp.nlp.ubx.reshape(-1, osp.NZ)[:, osp.E_INDEX]
     assert np.isinf(lb[0]) and np.isinf(ub[0])
     assert np.all(lb[1:] == -np.pi) and np.all(ub[1:] == np.pi)
+
+
+def test_each_formulation_has_its_measured_initial_node_by_default():
+    assert not MpcConfig().collocates_initial                          # space: not collocated
+    assert MpcConfig(formulation="time").collocates_initial             # time: collocated
+    assert not MpcConfig(formulation="time", nodes="radau").collocates_initial   # no node-0 point
+    assert MpcConfig(collocate_initial=True).collocates_initial          # a stated choice wins
+    assert not MpcConfig(formulation="time", collocate_initial=False).collocates_initial

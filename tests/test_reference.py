@@ -94,3 +94,68 @@ def test_fit_formation_widens_the_path_for_a_large_grid():
     assert np.max(np.abs(refs.d_exact * refs.kappa)) < 0.5
     with pytest.raises(Exception, match="formation"):
         validate(RunConfig(formation=FormationConfig(kind="grid", size=64, spacing=0.6)))
+
+
+@pytest.fixture(scope="module")
+def coarse(request):
+    """The default run's references on a 5 cm table (as long scaling paths get them)."""
+    from hoverform import reference
+    mp = pytest.MonkeyPatch()
+    mp.setattr(reference, "GRID", 0.05)
+    try:
+        yield validate(RunConfig())
+    finally:
+        mp.undo()
+
+
+def _slot_sd(path, refs, k, sigma):
+    """Exact (s, d) of member k's slot when V_c is at sigma (the rigid sweep, projected)."""
+    a, b = refs.offsets[k]
+    psi = path.heading(sigma)
+    c, s = np.cos(psi), np.sin(psi)
+    pr = path.project(path.position(sigma) + np.stack([c * a - s * b, s * a + c * b], axis=-1))
+    return pr.s, pr.d
+
+
+def test_coarse_tables_are_exact_to_second_order_at_every_kink(coarse):
+    """Near the point where a member crosses V_c's switch its reference path has a kink:
+    the table's nodes include it, so a 5 cm table stays within its second-order error
+    there (measured 0.16-0.30 mm, as far from the kinks); interpolating across the kink
+    cut its corner instead (measured 0.5-2.1 mm)."""
+    path, refs = coarse[0], coarse[2]
+    assert refs.grid == pytest.approx(0.05)
+    for sw in path.switch_points[1:-1]:
+        if not refs.sigma[0] < sw < refs.profile.s_end:
+            continue
+        sig = sw + np.linspace(-0.1, 0.1, 401)
+        for k in range(1, len(refs.offsets)):
+            s, d = _slot_sd(path, refs, k, sig)
+            err = np.abs(refs.d_exact_at(s[None], [k])[0] - d).max()
+            assert err < 5e-4, f"member {k} at V_c's switch {sw:.3f}: {err:.2e} m"
+
+
+def test_reference_speed_jumps_exactly_where_the_slot_kinks(coarse):
+    """u_r just before and just after a member's kink: V_c's speed times the slot's
+    speed ratio for V_c's curvature before and after its switch (no smearing over a cell)."""
+    from hoverform.reference import slot_speed_ratio
+    path, refs = coarse[0], coarse[2]
+    for sw in path.switch_points[1:-1]:
+        if not refs.profile.s_cruise < sw < refs.profile.s_brake:
+            continue
+        for k in range(1, len(refs.offsets)):
+            s_kink = float(_slot_sd(path, refs, k, np.array([sw]))[0][0])
+            before, after = refs.u_r_at(np.array([[s_kink - 1e-6, s_kink + 1e-6]]), [k])[0]
+            u_c = float(refs.profile.speed(sw))
+            kl, kr = path.curvature(sw, side="left"), path.curvature(sw)
+            assert before == pytest.approx(u_c * slot_speed_ratio(kl, *refs.offsets[k]), abs=1e-6)
+            assert after == pytest.approx(u_c * slot_speed_ratio(kr, *refs.offsets[k]), abs=1e-6)
+
+
+def test_curvature_table_switches_at_the_members_own_switch_points(coarse):
+    path, refs = coarse[0], coarse[2]
+    for sw in path.switch_points[1:-1]:
+        for k in range(len(refs.offsets)):
+            if not refs.s_lo[k] + 0.1 < sw < refs.s_lo[k] + refs.grid * (refs.M - 1) - 0.1:
+                continue
+            before, after = refs.kappa_at(np.array([[sw - 1e-9, sw + 1e-9]]), [k])[0]
+            assert before == path.curvature(sw, side="left") and after == path.curvature(sw)

@@ -1,9 +1,9 @@
 """The reference is kinematically consistent with the rigid sweep (spec erratum 10).
 
 A "perfect tracker" replays every member's reference through the kinematics:
-its own arc length s_k advances at the reference speed along its reference
-path (d = d_ref(s_k), heading along that path), while V_c's arc length sigma
-advances at V_c's profile speed. The member must stay in its slot
+it moves along its reference path (d = d_ref(s_k), heading along that path) at
+its reference speed, while V_c's arc length sigma advances at V_c's profile
+speed. The member must stay in its slot
 p_c(sigma) + Rot(psi_r(sigma)) r_k to within 1 mm at every sample time.
 """
 
@@ -33,37 +33,52 @@ def build(form_cfg: FormationConfig, sc: ScenarioConfig, ref_cfg: ReferenceConfi
                            lead_out=sc.lead_out, drag_per_m=vp.du / vp.m), path
 
 
+GAUSS = np.polynomial.legendre.leggauss(3)   # per table cell: exact for its smooth integrand to ~1e-12
+
+
 def replay(refs: reference.References, path: Path, t_end: float | None = None):
     """Worst slot error (m) per member at every sample time, and V_c's arc length covered.
 
-    The tracker's arc lengths (V_c's sigma and every member's s_k) are integrated
-    with an adaptive Runge-Kutta method (scipy's RK45, tight tolerances): the
-    references have kinks at switch points, which a fixed step would smear.
+    The tracker moves along its reference curve c_k(s) = f(s) + d_ref(s) n(s) at its
+    slot's speed, so the distance it has covered on that curve is, with V_c's arc
+    length sigma as the clock, l_k(sigma) = int slot_speed_k / u_c dsigma. It is where
+    the curve's own length from its start, L_k(s) = int |dc_k/ds| ds, equals l_k. Both
+    are quadratures over cells whose edges are every point where their integrands jump
+    (V_c's switch points in sigma, every table node in s), not an adaptive ODE solve,
+    which can step over such a jump unseen (RK45: 1 mm at a 256-member wedge's switch
+    points, where a fine fixed step gives 3 um).
     """
     prof = refs.profile
-    s0, _ = refs.start_coords()
     craft = np.arange(1, len(refs.offsets))
-    h = 1e-7   # m: central difference of the reference curve's world position (d_ref is linear per table cell)
-
-    def world(sk):
-        return path.to_world(sk, refs.d_exact_at(sk[:, None], craft)[:, 0])
-
-    def rates(_t, y):
-        sg, sk = y[:1], y[1:]
-        # along its reference curve at u_r: ds_k/dt = u_r / |dp/ds_k|
-        dp = np.linalg.norm(world(sk + h) - world(sk - h), axis=1) / (2 * h)
-        # the reference speed as the controller reads it: at the member's slot (References.slot_s_at)
-        u = refs.slot_speed(float(sg[0]))[1:]
-        return np.r_[prof.speed(sg), u / dp]
 
     def braking(_t, y):
         return y[0] - prof.s_brake
     braking.terminal = True
 
     T = t_end or 4.0 * (prof.s_end - prof.s_start) / prof.u_start
-    sol = solve_ivp(rates, (0.0, T), np.r_[prof.s_start, s0[1:]], method="RK45", rtol=1e-9, atol=1e-9,
+    sol = solve_ivp(lambda _t, y: prof.speed(y), (0.0, T), [prof.s_start], rtol=1e-10, atol=1e-10,
                     max_step=TS, t_eval=np.arange(0.0, T, TS), events=braking)
-    sigma, s = sol.y[0], sol.y[1:]
+    sigma = sol.y[0]
+    # distance each slot covers, by V_c's arc length (midpoint rule: exact where it is constant)
+    sw = path.switch_points[(path.switch_points > sigma[0]) & (path.switch_points < sigma[-1])]
+    edges = np.union1d(np.linspace(sigma[0], sigma[-1], 20001), sw)
+    mid = 0.5 * (edges[1:] + edges[:-1])
+    g = np.array([refs.slot_speed(m)[1:] for m in mid]) / prof.speed(mid)[:, None]
+    ell_edges = np.vstack([np.zeros(len(craft)), np.cumsum(g * np.diff(edges)[:, None], axis=0)])
+    s = np.empty((len(craft), len(sigma)))
+    x_g, w_g = GAUSS
+    for i, k in enumerate(craft):
+        ell = np.interp(sigma, edges, ell_edges[:, i])
+        nodes = np.unique(refs.nodes[k][refs.nodes[k] <= min(refs.s_lo[k] + refs.grid * (refs.M - 1),
+                                                            path.length)])
+        lo, hi = nodes[:-1], nodes[1:]
+        half = 0.5 * (hi - lo)
+        q = (0.5 * (hi + lo))[:, None] + half[:, None] * x_g[None, :]         # (cells, 3)
+        h = np.minimum(1e-7, 0.1 * half[:, None])                              # inside the cell
+        d, dp, dm = (refs.d_exact_at(v.reshape(1, -1), [k]).reshape(q.shape) for v in (q, q + h, q - h))
+        speed = np.hypot(1.0 - path.curvature(q) * d, (dp - dm) / (2 * h))   # |dc/ds| in path coordinates
+        L = np.r_[0.0, np.cumsum((speed * w_g).sum(axis=1) * half)]
+        s[i] = np.interp(ell, L, nodes)
     p = path.to_world(s.T, refs.d_exact_at(s, craft).T)          # (steps, n, 2)
     psi = path.heading(sigma)
     c, sn = np.cos(psi)[:, None], np.sin(psi)[:, None]

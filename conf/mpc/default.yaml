@@ -18,8 +18,9 @@ K_p: 1.0
 sdot_min: 0.01
 decomposition: central  # central | per_vehicle
 # collocate the dynamics at node 0 as well as fixing the initial state (B-8 as
-# written: true); false (measured better: see hoverform/ocp/spatial.py)
-collocate_initial: false
+# written: true) or not (false); null: each formulation's measured choice, false
+# in space (see hoverform/ocp/spatial.py), true in time (MpcConfig.collocates_initial)
+collocate_initial: null
 # the input-rate term K_U |dU/ds|^2: si (N/m as eq. 3-5 reads) | actuator (inputs
 # relative to the MVWT actuators the weights were tuned on: same as si for mvwt)
 input_scale: actuator

@@ -6,7 +6,7 @@ For every craft i over s in [s_i0, s_i0 + H], with N nodes tau in [-1, 1]:
                          + K_dd (d'_ij - dref'_ij)^2 ]
     s.t. xi_i0 = measured state
          w_ij (2/H) (X_i D^T)_j = q_ij f_time(...)   (multiplied form, hoverform.spatial)
-                                  at j = 1..N-1, and at j = 0 too if ``mpc.collocate_initial``
+                                  at j = 1..N-1, and at j = 0 too if ``mpc.collocates_initial``
          w_ij >= sdot_min q_ij,  q_ij >= Q_MIN (progress, domain),  |e_ij| <= pi for j >= 1
          tau1 in [tau1_min, tau1_max], |tau2| <= tau2_max
 
@@ -100,7 +100,7 @@ def craft_block(vp: VehicleParams, coll: Collocation, H: float, mpc: MpcConfig) 
     ddref = ca.mtimes(Dh, dref)
     J = 0
     res, prog, qs = [], [], []
-    colloc = collocated_nodes(N, mpc.collocate_initial)
+    colloc = collocated_nodes(N, mpc.collocates_initial)
     for j in range(N):
         J += wq[j] * (mpc.K_d * (X[3, j] - dref[j]) ** 2 + mpc.K_u * (X[0, j] - uref[j]) ** 2
                       + mpc.K_U * ca.sumsqr(dU[:, j]) + mpc.K_dd * (dX[3, j] - ddref[j]) ** 2)
@@ -163,12 +163,12 @@ def build(n_craft: int, vp: VehicleParams, coll: Collocation, mpc: MpcConfig, *,
         outs = [blk(Zs[:, i], Ps[:, i]) for i in range(n_craft)]
         Jv = ca.hcat([o[0] for o in outs])
         Gv = ca.hcat([o[1] for o in outs])
-    lbz, ubz, lbg, ubg = block_bounds(vp, N, mpc.collocate_initial)
+    lbz, ubz, lbg, ubg = block_bounds(vp, N, mpc.collocates_initial)
     nlp = NLP(x=ca.vec(Zs), p=ca.vec(Ps), f=ca.sum2(Jv), g=ca.vec(Gv),
               lbx=np.tile(lbz, n_craft), ubx=np.tile(ubz, n_craft),
               lbg=np.tile(lbg, n_craft), ubg=np.tile(ubg, n_craft),
               blocks=Blocks(blk, n_craft, lbz, ubz, lbg, ubg))
-    nlp.sizes = sizes(blk, n_craft, N, lbz, ubz, lbg, len(collocated_nodes(N, mpc.collocate_initial)))
+    nlp.sizes = sizes(blk, n_craft, N, lbz, ubz, lbg, len(collocated_nodes(N, mpc.collocates_initial)))
     return SpatialOCP(nlp=nlp, n_craft=n_craft, coll=coll, horizon=H)
 
 

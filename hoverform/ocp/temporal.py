@@ -7,7 +7,8 @@ that couples each member to V_c (craft 0):
 
     min sum_j w_j T/2 [ K_p |p_ij - pref_ij|^2 + K_u (u_ij - uref_ij)^2 + K_U |dU/dt|^2
                         + K_p |(p_ij - p_0j) - rel_ij|^2  (members only) ]
-    s.t. (2/T) X D^T = f_time(X, U) at nodes 1..N-1 (and 0 if ``mpc.collocate_initial``),
+    s.t. (2/T) X D^T = f_time(X, U) at nodes 1..N-1 (and 0 if ``mpc.collocates_initial``,
+         the default in time: left free, node 0's input is only smoothed),
          x_i(t0) = measured, input bounds.
 
 Variables per craft z_i = [x_j (6), U_j (2)] node-major; parameters
@@ -72,7 +73,7 @@ def craft_block(vp: VehicleParams, coll: Collocation, T: float, mpc: MpcConfig) 
         fy = X[1, j] - Z0[1, j] - rely[j]
         J += wq[j] * (mpc.K_p * (ex ** 2 + ey ** 2) + mpc.K_u * (X[3, j] - uref[j]) ** 2
                       + mpc.K_U * ca.sumsqr(dU[:, j]) + member * mpc.K_p * (fx ** 2 + fy ** 2))
-        if j > 0 or mpc.collocate_initial:      # the initial node as in the spatial OCP
+        if j > 0 or mpc.collocates_initial:
             dyn.append(dX[:, j] - rates_ca(X[:, j], U[:, j], vp))
     g = ca.vertcat(X[:, 0] - x0, *dyn)
     return ca.Function("craft_block_t", [ca.vec(Z), P, ca.vec(Z0), member], [J, g])
@@ -94,7 +95,7 @@ def build(n_craft: int, vp: VehicleParams, coll: Collocation, mpc: MpcConfig, T:
         Jv, Gv = ca.hcat([o[0] for o in outs]), ca.hcat([o[1] for o in outs])
     lbz = np.tile(np.r_[[-np.inf] * N_STATES, vp.tau1_min, -vp.tau2_max], N)
     ubz = np.tile(np.r_[[np.inf] * N_STATES, vp.tau1_max, vp.tau2_max], N)
-    n_colloc = N if mpc.collocate_initial else N - 1
+    n_colloc = N if mpc.collocates_initial else N - 1
     ng = N_STATES * (n_colloc + 1)
     nlp = NLP(x=ca.vec(Zs), p=ca.vec(Ps), f=ca.sum2(Jv), g=ca.vec(Gv),
               lbx=np.tile(lbz, n_craft), ubx=np.tile(ubz, n_craft),
