@@ -69,7 +69,12 @@ a job are tested on them (a max that rose while the per-step distribution did
 not move is one noisy solve). A timing figure over its factor without a
 significant test is listed as such, not as a regression; without samples on
 either side (an old baseline, a sweep without steps.parquet) the factor alone
-decides and the limit says so. Version-1 baselines (``abs`` + ``rel`` timing
+decides and the limit says so. A baseline made with ``--calibrate SWEEP...``
+(more nightly sweeps of the same code, run under load) stores each timing
+figure's ``noise``: the widest factor by which it differed between those sweeps
+and the baseline's own (>= 1); its factor becomes ``factor * noise`` and the
+calibration sweeps' per-step samples are pooled with the baseline's (a sub-ms
+solver's ratio to IPOPT moves more under load than a 10 ms one's). Version-1 baselines (``abs`` + ``rel`` timing
 tolerances, no samples) still load and compare as they used to.
 
 A figure that got better beyond its tolerance passes with a note (the baseline
@@ -714,6 +719,8 @@ def check_baseline(data) -> dict:
         v = f["value"]
         if SPEC[f["figure"]].kind != DETERMINISTIC and v is not None and _number(v) is None:
             raise TrackError(f"figure {name!r}: value {v!r} is not a number")
+        if "noise" in f:
+            _real(f"figure {name!r}: noise", f["noise"], lo=1.0)
     samples = data.get("samples", {})
     if not isinstance(samples, dict):
         raise TrackError("samples must be a mapping {job: [per-step samples]}")
@@ -772,11 +779,37 @@ def upgrade_tolerances(tols: dict) -> tuple[dict, bool]:
     return out, changed
 
 
-def make_baseline(figs: list[Figure], sweep: Sweep, prov: dict, tolerances: dict) -> dict:
+def timing_noise(figs: list[Figure], calibration: list[list[Figure]]) -> dict:
+    """{figure name: noise} of every timing figure: the widest factor by which its value in
+    a calibration sweep (the same code, another time, e.g. under load) differs from ``figs``'
+    either way (>= 1; 1 without calibration sweeps)."""
+    out = {}
+    for f in figs:
+        if f.spec.kind != TIMING or _number(f.value) is None or f.value <= 0:
+            continue
+        widest = 1.0
+        for cal in calibration:
+            v = next((_number(g.value) for g in cal if g.name == f.name), None)
+            if v is not None and v > 0:
+                widest = max(widest, v / f.value, f.value / v)
+        out[f.name] = round(widest, 3)
+    return out
+
+
+def make_baseline(figs: list[Figure], sweep: Sweep, prov: dict, tolerances: dict,
+                  calibration: list[tuple[Path, list[Figure]]] = ()) -> dict:
+    """The baseline of ``figs`` (from ``sweep``); ``calibration``: (dir, figures) of more
+    sweeps of the same code, whose per-step samples are pooled with this one's and whose
+    spread sets each timing figure's ``noise``."""
     samples = {}
     for f in figs:
         if f.spec.kind == TIMING and f.samples:
-            samples[f.job] = store_samples(f.samples)
+            pooled = list(f.samples)
+            for _, cal in calibration:
+                g = next((g for g in cal if g.job == f.job and g.spec.kind == TIMING and g.samples), None)
+                pooled += list(g.samples) if g is not None else []
+            samples[f.job] = store_samples(pooled)
+    noise = timing_noise(figs, [cal for _, cal in calibration])
     return {
         "format": BASELINE_FORMAT,
         "version": BASELINE_VERSION,
@@ -786,7 +819,9 @@ def make_baseline(figs: list[Figure], sweep: Sweep, prov: dict, tolerances: dict
                  "larger is better: base - abs - rel*|base|; deterministic: equal; timing: a "
                  "regression when now > factor*base AND the one-sided Mann-Whitney U test of the "
                  "job's per-step samples (per-step min solve time over repetitions / the same "
-                 "for the same-run ipopt job) now against `samples` here gives p < alpha."),
+                 "for the same-run ipopt job) now against `samples` here gives p < alpha, where a "
+                 "figure's `noise` (its widest spread over the `calibration` sweeps, >= 1) widens "
+                 "its factor to factor*noise."),
         "created_at": _now(),
         "git_sha": prov["git_sha"],
         "git_dirty": prov["git_dirty"],
@@ -796,8 +831,10 @@ def make_baseline(figs: list[Figure], sweep: Sweep, prov: dict, tolerances: dict
         "repetitions": {j: len(rs) for j, rs in sorted(sweep.groups.items())},
         "tolerances": tolerances,
         "figures": {f.name: {"job": f.job, "figure": f.figure, "kind": f.spec.kind, "unit": f.spec.unit,
-                             "better": f.spec.better, "value": f.value} for f in figs},
+                             "better": f.spec.better, "value": f.value,
+                             **({"noise": noise[f.name]} if f.name in noise else {})} for f in figs},
         "samples": samples,
+        "calibration": [str(path) for path, _ in calibration],
     }
 
 
@@ -846,20 +883,23 @@ class Comparison:
 
 
 def _timing_row(name: str, b: dict, f, base, value, tol: dict, baseline: dict, res: Comparison) -> None:
-    """Compare one timing figure with a {factor, alpha, test} tolerance."""
-    factor, alpha = tol["factor"], tol["alpha"]
+    """Compare one timing figure with a {factor, alpha, test} tolerance, its factor widened
+    by the figure's calibrated ``noise``."""
+    noise = float(b.get("noise", 1.0))
+    factor, alpha = tol["factor"] * noise, tol["alpha"]
     limit = factor * base
-    text = f"<= {_fmt(limit)} ({_fmt(float(factor))}x) or p >= {_fmt(float(alpha))}"
+    why = f"{_fmt(float(tol['factor']))}x" + (f" * noise {_fmt(noise)}" if noise > 1.0 else "")
+    text = f"<= {_fmt(limit)} ({why}) or p >= {_fmt(float(alpha))}"
     if value is None:
         res.regressions.append(Row(name, base, value, text))
         return
     if value <= limit:
         if value < base / factor:
-            res.improvements.append(Row(name, base, value, f">= {_fmt(base / factor)} (1/{_fmt(float(factor))}x)"))
+            res.improvements.append(Row(name, base, value, f">= {_fmt(base / factor)} (1/{why})"))
         return
     now_s, base_s = (f.samples if f is not None else None), baseline.get("samples", {}).get(b["job"])
     if not now_s or not base_s:
-        res.regressions.append(Row(name, base, value, f"<= {_fmt(limit)} ({_fmt(float(factor))}x; "
+        res.regressions.append(Row(name, base, value, f"<= {_fmt(limit)} ({why}; "
                                                       f"no per-step samples: factor only)"))
         return
     p = significance(now_s, base_s, tol["test"])
@@ -959,6 +999,9 @@ def parser() -> argparse.ArgumentParser:
                    help=f"where latest.json, history.jsonl and plots/ go (default {DEFAULT_OUT})")
     p.add_argument("--update-baseline", action="store_true",
                    help="rewrite the baseline from this sweep (keeps its tolerances) instead of comparing")
+    p.add_argument("--calibrate", type=Path, nargs="+", default=[], metavar="SWEEP",
+                   help="with --update-baseline: more sweeps of the same code (e.g. under load) whose "
+                        "spread widens each timing figure's factor and whose samples are pooled")
     p.add_argument("--plot", action="store_true", help="draw the history of every figure to OUT/plots/*.png")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--only", type=_kinds, default=KINDS, metavar="KINDS",
@@ -979,6 +1022,8 @@ def main(argv=None) -> int:
 
 
 def _main(args) -> int:
+    if args.calibrate and not args.update_baseline:
+        raise TrackError("--calibrate goes with --update-baseline (it measures a new baseline's noise)")
     sweep = load_sweep(args.sweep_dir)
     for msg in sweep.warnings:
         _warn(msg)
@@ -1012,12 +1057,22 @@ def _main(args) -> int:
         if upgraded:
             _warn("the old baseline's timing tolerances were abs + rel (version 1): "
                   "replaced by the defaults (factor and Mann-Whitney U test)")
-        data = make_baseline(own, sweep, prov, tols)
+        calibration = []
+        for path in args.calibrate:
+            cal = load_sweep(path)
+            if provenance(cal)["git_sha"] != prov["git_sha"]:
+                _warn(f"calibration sweep {path} ran other code (git {str(provenance(cal)['git_sha'])[:12]})")
+            calibration.append((Path(path), figures(cal)))
+        data = make_baseline(own, sweep, prov, tols, calibration)
         write_baseline(args.baseline, data)
         bad = sorted(f"{r['job_dir']} ({r['status']})" for r in sweep.records if r["status"] not in records.FINISHED)
         print(f"bench.track: baseline {args.baseline} written from {sweep.path} "
               f"({len(sweep.jobs)} jobs, {len(sweep.records)} records, per-step samples of "
               f"{len(data['samples'])} timed jobs, git {str(prov['git_sha'])[:12]})")
+        if calibration:
+            widest = sorted(((v["noise"], n) for n, v in data["figures"].items() if "noise" in v), reverse=True)
+            print(f"bench.track: noise from {len(calibration)} calibration sweeps; widest: "
+                  + ", ".join(f"{n} {x:.3g}" for x, n in widest[:3]))
         if bad:
             _warn(f"the baseline records jobs that failed: {', '.join(bad)}")
         return 0

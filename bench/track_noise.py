@@ -3,7 +3,7 @@
 ::
 
     python -m bench.track_noise [--runs N] [--slow-runs N] [--baseline FILE]
-                                [--work DIR] [--no-load] [OVERRIDE ...]
+                                [--make-baseline K] [--work DIR] [--no-load] [OVERRIDE ...]
 
 runs, alternately, ``N`` *unchanged* passes and ``N`` *slowed* passes of the
 nightly study followed by ``python -m bench.track`` against the baseline
@@ -16,6 +16,11 @@ nightly study followed by ``python -m bench.track`` against the baseline
   (``conf/solver/fault_slowdown.yaml``: sqp slowed 1.5x by the fault plug-in,
   standing in for sqp): bench.track must report a regression naming
   ``solver-sqp``.
+
+``--make-baseline K`` first rewrites the baseline as the nightly CI should have
+it: one quiet nightly sweep gives the figures, ``K`` more under the CPU-bound
+process calibrate each timing figure's noise (``bench.track --update-baseline
+--calibrate``); the passes that follow are new sweeps, not those.
 
 Each pass prints its verdict, the regressions and the timing figures past their
 factor that the Mann-Whitney test did not confirm, and the largest ratio
@@ -124,6 +129,32 @@ def one_pass(kind: str, index: int, work: Path, baseline: Path, overrides: list,
             "sweep": str(sweep), "load": load, "loadavg_1min": [load_before, load_after]}
 
 
+def make_baseline(k: int, work: Path, baseline: Path, overrides: list, load: bool) -> int:
+    """One quiet nightly sweep and ``k`` loaded ones, then the calibrated baseline from them."""
+    sweeps = []
+    for i in range(k + 1):
+        sweep = work / ("base" if i == 0 else f"calibration-{i}")
+        hog = _hog() if (load and i > 0) else None
+        try:
+            with open(work / f"{sweep.name}.log", "w") as log:
+                code = subprocess.run([sys.executable, "-m", "bench", "+experiment=nightly", *overrides,
+                                       f"hydra.sweep.dir={sweep}"], cwd=ROOT, stdout=log,
+                                      stderr=subprocess.STDOUT).returncode
+        finally:
+            if hog is not None:
+                hog.kill()
+                hog.wait()
+        print(f"[baseline] {sweep.name}: sweep exited {code}", flush=True)
+        if code != 0:
+            return code
+        sweeps.append(str(sweep))
+    cmd = [sys.executable, "-m", "bench.track", sweeps[0], "--baseline", str(baseline), "--out",
+           str(work / "perf-base"), "--update-baseline"] + (["--calibrate", *sweeps[1:]] if k else [])
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    print(done.stdout + done.stderr, end="", flush=True)
+    return done.returncode
+
+
 def tally(results: list) -> tuple[str, bool]:
     clean = [r for r in results if r["kind"] == "unchanged"]
     slow = [r for r in results if r["kind"] == "slowed"]
@@ -150,15 +181,25 @@ def main(argv=None) -> int:
     p.add_argument("--slow-runs", type=int, default=None, help="slowed passes (default: --runs)")
     p.add_argument("--baseline", type=Path, default=ROOT / "results" / "perf" / "baseline.json")
     p.add_argument("--work", type=Path, default=Path("/tmp/bench_track_noise"))
+    p.add_argument("--make-baseline", type=int, default=None, metavar="K",
+                   help="first rewrite --baseline from one quiet and K loaded nightly sweeps (calibrated noise)")
     p.add_argument("--no-load", dest="load", action="store_false", help="no CPU-bound process beside the passes")
     p.add_argument("overrides", nargs="*", metavar="OVERRIDE")
     args = p.parse_args(argv)
     slow_runs = args.runs if args.slow_runs is None else args.slow_runs
+    work = args.work.resolve()
+    work.mkdir(parents=True, exist_ok=True)
+    if args.make_baseline is not None:
+        if args.make_baseline < 0:
+            print(f"bench.track_noise: error: --make-baseline {args.make_baseline} must be >= 0", file=sys.stderr)
+            return 2
+        code = make_baseline(args.make_baseline, work, args.baseline.resolve(), args.overrides, args.load)
+        if code != 0:
+            print(f"bench.track_noise: error: making the baseline failed (exit {code})", file=sys.stderr)
+            return 2
     if not args.baseline.is_file():
         print(f"bench.track_noise: error: no baseline at {args.baseline}", file=sys.stderr)
         return 2
-    work = args.work.resolve()
-    work.mkdir(parents=True, exist_ok=True)
     plan = []
     for i in range(max(args.runs, slow_runs)):
         plan += [("unchanged", i + 1)] if i < args.runs else []

@@ -635,6 +635,40 @@ def test_the_baseline_stores_samples_and_the_tolerances_with_their_reasons(rep_b
     assert "tolerances.timing.test 'ttest'" in capsys.readouterr().err
 
 
+def test_calibration_sweeps_widen_a_figure_by_its_measured_noise(tmp_path, perf, capsys):
+    """A baseline made with --calibrate: sqp ran 1.4x slower against ipopt in a calibration
+    sweep of the same code (load), so its factor is 1.25 * 1.4; the samples are pooled."""
+    rng = np.random.default_rng(7)
+
+    def sweep(name, sqp):
+        return rep_sweep(tmp_path / name, {"ipopt": [_noisy(IPOPT_T * rng.lognormal(0, 0.03, 120), r) for r in range(3)],
+                                           "sqp": [_noisy(sqp * rng.lognormal(0, 0.03, 120), r) for r in range(3)]})
+
+    base, loaded = sweep("base", SQP_T), sweep("loaded", 1.4 * SQP_T)
+    capsys.readouterr()
+    assert track.main([str(base), "--out", str(perf), "--baseline", str(perf / "b.json"), "--update-baseline",
+                       "--calibrate", str(loaded)]) == 0
+    assert "noise from 1 calibration sweeps" in capsys.readouterr().out
+    data = json.loads((perf / "b.json").read_text())
+    fig = data["figures"]["scenario-nominal_solver-sqp/solve_time_median_ratio"]
+    assert fig["noise"] == pytest.approx(1.4, rel=0.05) and data["calibration"] == [str(loaded)]
+    assert len(data["samples"]["scenario-nominal_solver-sqp"]) == 240                 # 120 steps, twice
+
+    def track_(name, sqp):
+        return track.main([str(sweep(name, sqp)), "--out", str(perf), "--baseline", str(perf / "b.json")])
+
+    assert track_("again", 1.5 * SQP_T) == 0            # inside 1.25 * 1.4: the load it was calibrated on
+    assert track_("slow", 2.2 * SQP_T) == 1             # past it, and significant
+    out = capsys.readouterr().out
+    assert "(1.25x * noise 1.3" in out and "scenario-nominal_solver-sqp/solve_time_median_ratio" in out
+    # without calibration the same 1.5x is a regression (test_a_timing_regression_needs_the_factor_and_the_test)
+    data["figures"]["scenario-nominal_solver-sqp/solve_time_median_ratio"]["noise"] = 0.9
+    (perf / "b.json").write_text(json.dumps(data))
+    assert track_("bad", SQP_T) == 2 and "noise must be a number in [1.0" in capsys.readouterr().err
+    assert track.main([str(base), "--calibrate", str(loaded)]) == 2                   # only with --update-baseline
+    assert "--calibrate goes with --update-baseline" in capsys.readouterr().err
+
+
 def test_stored_samples_are_capped_order_statistics():
     xs = list(np.random.default_rng(5).lognormal(0, 1, 1000))
     kept = track.store_samples(xs)
