@@ -50,6 +50,25 @@ def test_rti_first_call_converges_to_the_nlp_solution(name, converged):
     assert r.f == pytest.approx(ref.f, rel=1e-3, abs=1e-8)
 
 
+@pytest.mark.parametrize("qp", ["daqp", "conic", "osqp", "qpsolvers", "cvxpy"])
+def test_every_qp_back_end_is_an_option_of_the_one_iteration(qp, converged):
+    """solver=rti_daqp with another ``qp``: the same first plan, whichever back end solves it."""
+    ocp, p, x0, ref = converged
+    s = make(SolverConfig(name="rti_daqp", options={"qp": qp, **TIGHT.get(f"rti_{qp}", {})}))
+    s.build(ocp.nlp)
+    r = s.solve(p, x0)
+    assert r.success, r.status
+    assert np.abs(r.x - ref.x).max() < 1e-3
+
+
+def test_an_unknown_qp_back_end_is_a_one_line_config_error(converged):
+    from hoverform.errors import ConfigError
+
+    s = make(SolverConfig(name="rti_daqp", options={"qp": "gurobi"}))
+    with pytest.raises(ConfigError, match=r"solver.options.qp.*gurobi.*known: daqp, conic"):
+        s.build(converged[0].nlp)
+
+
 def test_rti_step_from_the_solution_stays_there(converged):
     ocp, p, x0, ref = converged
     s = make(SolverConfig(name="rti_daqp"))
@@ -120,17 +139,17 @@ class _InfeasibleOnce:
     """An RTI plug-in whose QP fails at chosen steps (as DAQP's flag -1 after a hard push)."""
 
     def __new__(cls, cfg):
-        from hoverform.solvers.rti_daqp import RtiDaqp
+        from hoverform.solvers.rti import RealTimeIteration as RtiDaqp
 
         class Failing(RtiDaqp):
             calls = 0
 
-            def solve(self, p, x0, lam_x0=None, lam_g0=None):
+            def solve(self, p, x0):
                 Failing.calls += 1
                 if Failing.calls in (6, 7, 8, 9):
                     return hoverform.solvers.SolveResult(x=np.full(len(x0), np.nan), f=float("nan"), success=False,
                                                          status="daqp exit flags [-1]", iterations=3, solve_time=1e-4)
-                return super().solve(p, x0, lam_x0, lam_g0)
+                return super().solve(p, x0)
         return Failing(cfg)
 
 

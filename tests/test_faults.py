@@ -117,7 +117,7 @@ class _Inner:
     def build(self, nlp):
         pass
 
-    def solve(self, p, x0, lam_x0=None, lam_g0=None):
+    def solve(self, p, x0):
         from hoverform.solvers.base import SolveResult
 
         self.calls += 1
@@ -386,9 +386,9 @@ def test_a_failed_warm_solve_is_solved_again_from_the_cold_guess():
     class WarmFails(type(ctl.solver)):
         fail_next = False
 
-        def solve(self, p, x0, lam_x0=None, lam_g0=None):
+        def solve(self, p, x0):
             starts.append(np.array(x0, copy=True))
-            res = super().solve(p, x0, lam_x0, lam_g0)
+            res = super().solve(p, x0)
             if self.fail_next:
                 self.fail_next = False
                 res.success, res.status = False, "injected warm failure"

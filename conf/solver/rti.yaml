@@ -1,5 +1,5 @@
 # Real-time iteration on a CasADi QP solver (conic), mapped over the craft:
-# hoverform/solvers/rti_conic.py
+# hoverform/solvers/rti.py (RtiConic; back end: hoverform/solvers/qp.py)
 name: rti
 max_iter: 200
 tol: 1.0e-06
@@ -7,7 +7,8 @@ max_failures: 3
 time_cap: null
 label: ""            # results name (empty: name)
 options:
-  qp: daqp          # daqp, qrqp, proxqp, osqp, qpoases, highs (CasADi plug-ins that load here)
+  qp: conic         # the QP back end (hoverform/solvers/qp.py): a CasADi conic plug-in per craft, mapped
+  conic: daqp       # daqp, qrqp, proxqp, osqp, qpoases, highs (CasADi plug-ins that load here)
   qp_options: {}
   codegen: true
   threads: 1        # >1: the per-craft QPs on a CasADi thread map

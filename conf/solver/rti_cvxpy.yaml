@@ -6,6 +6,7 @@ max_failures: 3
 time_cap: null
 label: ""            # results name (empty: name)
 options:
-  qp: CLARABEL      # any cvxpy QP solver installed (cvxpy.installed_solvers()); OSQP stalls on these QPs
+  qp: cvxpy         # the QP back end (hoverform/solvers/qp.py)
+  cvxpy: CLARABEL   # any cvxpy QP solver installed (cvxpy.installed_solvers()); OSQP stalls on these QPs
   codegen: true
   init_iter: 30

@@ -1,5 +1,5 @@
 # Real-time iteration, one DAQP QP per craft per step, compiled linearisation:
-# hoverform/solvers/rti_daqp.py (the fastest plug-in here)
+# hoverform/solvers/rti.py (the fastest plug-in here)
 name: rti_daqp
 max_iter: 200
 tol: 1.0e-06
@@ -7,6 +7,7 @@ max_failures: 3
 time_cap: null
 label: ""            # results name (empty: name)
 options:
+  qp: daqp          # the QP back end (hoverform/solvers/qp.py): daqp, conic, osqp, qpsolvers, cvxpy
   codegen: true     # compile the linearisation to C (cached); falls back without a compiler
   init_iter: 30     # QPs of the first (untimed) plan, from the cold guess
   daqp: {}          # DAQP settings, e.g. primal_tol

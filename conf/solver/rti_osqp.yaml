@@ -6,6 +6,7 @@ max_failures: 3
 time_cap: null
 label: ""            # results name (empty: name)
 options:
+  qp: osqp          # the QP back end (hoverform/solvers/qp.py)
   codegen: true
   init_iter: 30
   osqp: {eps_abs: 1.0e-04, eps_rel: 1.0e-04, polish: true, max_iter: 20000}   # ADMM needs many iterations here

@@ -6,7 +6,8 @@ max_failures: 3
 time_cap: null
 label: ""            # results name (empty: name)
 options:
-  qp: clarabel      # clarabel, highs, osqp, scs, daqp, proxqp (qpsolvers.available_solvers); osqp is inexact here
+  qp: qpsolvers     # the QP back end (hoverform/solvers/qp.py)
+  qpsolvers: clarabel  # clarabel, highs, osqp, scs, daqp, proxqp (qpsolvers.available_solvers); osqp is inexact here
   qp_options: {}
   codegen: true
   init_iter: 30

@@ -81,8 +81,6 @@ class SolveResult:
     status: str
     iterations: int
     solve_time: float
-    lam_x: np.ndarray | None = None
-    lam_g: np.ndarray | None = None
     limit: bool = False
     rescued: bool = False     # set by the controller: a failed solve solved again (cold start, or full NLP for an RTI)
 
@@ -109,8 +107,9 @@ class Solver(ABC):
     one_qp = False
 
     @abstractmethod
-    def solve(self, p: np.ndarray, x0: np.ndarray, lam_x0=None, lam_g0=None) -> SolveResult:
-        """Solve for parameters ``p`` from initial guess ``x0`` (and multipliers, if given)."""
+    def solve(self, p: np.ndarray, x0: np.ndarray) -> SolveResult:
+        """Solve for parameters ``p`` from the initial guess ``x0`` (a plug-in keeps its own
+        multipliers for a warm start, if it uses them)."""
 
 
 class CasadiNlpsol(Solver):
@@ -141,11 +140,9 @@ class CasadiNlpsol(Solver):
                 np.max(nlp.lbx - x, initial=0.0), np.max(x - nlp.ubx, initial=0.0))
         return float(v) if np.isfinite(v) else float("inf")
 
-    def solve(self, p, x0, lam_x0=None, lam_g0=None) -> SolveResult:
+    def solve(self, p, x0) -> SolveResult:
         nlp = self.nlp
         args = dict(x0=x0, p=p, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
-        if lam_x0 is not None:
-            args["lam_x0"], args["lam_g0"] = lam_x0, lam_g0
         t0 = time.perf_counter()
         out = self.fn(**args)
         dt = time.perf_counter() - t0
@@ -159,6 +156,4 @@ class CasadiNlpsol(Solver):
             status in self.acceptable and self.violation(x, p) < FEAS_TOL)
         return SolveResult(
             x=x, f=float(out["f"]), success=success, status=status,
-            iterations=int(st.get("iter_count", -1)), solve_time=dt,
-            lam_x=np.asarray(out["lam_x"]).ravel(), lam_g=np.asarray(out["lam_g"]).ravel(),
-            limit=status in LIMIT_STATUSES)
+            iterations=int(st.get("iter_count", -1)), solve_time=dt, limit=status in LIMIT_STATUSES)

@@ -150,28 +150,26 @@ class Fault(Solver):
         self._last_p = p
         return self._faulty
 
-    def solve(self, p, x0, lam_x0=None, lam_g0=None) -> SolveResult:
+    def solve(self, p, x0) -> SolveResult:
         if not self._inject(p):
-            return self.inner.solve(p, x0, lam_x0, lam_g0)
+            return self.inner.solve(p, x0)
         tag = f"injected {self.mode} at step {self.step}"
         t0 = time.perf_counter()
         if self.mode == "fail":
             return SolveResult(x=np.asarray(x0, float).copy(), f=float("nan"), success=False, status=tag,
                                iterations=0, solve_time=time.perf_counter() - t0)
-        res = self.inner.solve(p, x0, lam_x0, lam_g0)
+        res = self.inner.solve(p, x0)
         if self.mode == "nan":
-            nan = lambda a: None if a is None else np.full(np.shape(a), np.nan)  # noqa: E731
             return SolveResult(x=np.full(np.shape(res.x), np.nan), f=float("nan"), success=res.success,
                                status=f"{tag} ({res.status})", iterations=res.iterations,
-                               solve_time=res.solve_time, lam_x=nan(res.lam_x), lam_g=nan(res.lam_g))
+                               solve_time=res.solve_time)
         if self.mode == "slowdown":
             return self._slowdown(res, tag)
         until = t0 + SLOW_FACTOR * self.cfg.time_cap
         while (left := until - time.perf_counter()) > 0:
             time.sleep(left)
         return SolveResult(x=res.x, f=res.f, success=res.success, status=f"{tag} ({res.status})",
-                           iterations=res.iterations, solve_time=time.perf_counter() - t0,
-                           lam_x=res.lam_x, lam_g=res.lam_g, limit=res.limit)
+                           iterations=res.iterations, solve_time=time.perf_counter() - t0, limit=res.limit)
 
     def _slowdown(self, res: SolveResult, tag: str) -> SolveResult:
         """Sleep (factor - 1) x the inner solve time; report the inner time plus the sleep."""

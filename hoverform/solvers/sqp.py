@@ -15,15 +15,8 @@ import casadi as ca
 
 from ..errors import ConfigError
 from .base import NLP, CasadiNlpsol
+from .qp import QP_OPTIONS
 
-QP_OPTIONS = {
-    "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
-    "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True}, "error_on_fail": False},
-    "qpoases": {"printLevel": "none", "error_on_fail": False},
-    "proxqp": {"error_on_fail": False},
-    "daqp": {"error_on_fail": False},
-    "highs": {"error_on_fail": False},
-}
 HESSIANS = ("gauss-newton", "exact")
 REGULARISATION = 1e-4  # on the Gauss-Newton Hessian's diagonal: damps the steps (Levenberg-Marquardt), keeps the optimum
 

@@ -1,0 +1,278 @@
+"""QP back ends of the real-time iteration (hoverform.solvers.rti), behind one small protocol.
+
+Every step hands a back end ``n`` QPs of one structure (one per block of the
+NLP, or the whole NLP as one):
+
+    min_dz  1/2 dz' H dz + q' dz   s.t.   bl <= [dz; J dz] <= bu,
+
+the box on dz first, then the linearised constraints (rows ``eq`` are
+equalities). A back end says whether it wants ``J`` dense per block
+(``dense``: an (n, ng, nz) array) or as each block's nonzeros in CasADi's
+order ((n, nnz)), and whether it solves block by block (``per_block``) or
+wants the whole NLP as one sparse QP. It keeps its own warm start.
+
+:data:`QP_OPTIONS` is the one table of CasADi ``conic`` plug-in options, shared
+by the ``conic`` back end and the ``sqp`` plug-in's QPs.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import ConfigError
+
+#: options of the CasADi conic plug-ins (quiet, and a failed QP reported, not raised)
+QP_OPTIONS = {
+    "daqp": {"error_on_fail": False},
+    "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
+    "proxqp": {"error_on_fail": False},
+    "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-8, "polish": True}, "error_on_fail": False},
+    "qpoases": {"printLevel": "none", "error_on_fail": False, "sparse": True},
+    "highs": {"error_on_fail": False},
+}
+#: statuses of a QP stopped at its iteration limit, by back end
+LIMIT_STATUSES = ("maximum iterations reached", "max_iter_reached", "MAX_ITER", "iteration limit")
+QP_TOL = 1e-5   # max violation of the linearised constraints for a conic QP to count as solved
+
+
+def to_csc(M: ca.DM | ca.Sparsity, values=None) -> sp.csc_matrix:
+    """A CasADi (CCS) matrix or pattern as scipy CSC, with ``values`` in CasADi's nonzero order."""
+    S = M if isinstance(M, ca.Sparsity) else M.sparsity()
+    data = np.asarray(values if values is not None else M.nonzeros(), float)
+    return sp.csc_matrix((data, np.asarray(S.row()), np.asarray(S.colind())), shape=(S.size1(), S.size2()))
+
+
+@dataclass
+class QpResult:
+    """The step's QPs: ``dz`` (n, nz), NaN rows where a block's QP failed."""
+
+    dz: np.ndarray
+    ok: bool
+    status: str
+    iterations: int     # the most any block took
+    limit: bool = False
+
+
+class QpBackend(ABC):
+    """One QP solver behind the real-time iteration."""
+
+    name = ""
+    dense = True         # J per block as a dense array (else its nonzeros)
+    per_block = True     # False: the whole NLP as one sparse QP
+    inf = 1e20           # what stands for an infinite bound
+
+    def __init__(self, options: dict):
+        self.options = options
+
+    @abstractmethod
+    def setup(self, H: ca.DM, J: ca.Sparsity, eq: np.ndarray, n: int) -> None:
+        """Create the QPs once: the constant Hessian H, J's pattern, the equality rows, n blocks."""
+
+    @abstractmethod
+    def solve(self, q: np.ndarray, J: np.ndarray, bl: np.ndarray, bu: np.ndarray) -> QpResult:
+        """Solve the step's n QPs (q (n, nz), bl and bu (n, nz + ng), J as ``dense`` says)."""
+
+    def clip(self, b: np.ndarray) -> np.ndarray:
+        return np.clip(b, -self.inf, self.inf)
+
+
+class Daqp(QpBackend):
+    """DAQP's dual active-set method on each block's dense QP, warm-started from its last
+    multipliers (``daqp``: settings for daqp.solve, e.g. primal_tol)."""
+
+    name, inf = "daqp", 1e30
+    ITERATION_LIMIT = -4   # DAQP's exit flag for a QP stopped at its iteration limit
+
+    def setup(self, H, J, eq, n):
+        try:
+            import daqp
+        except ImportError:
+            raise ConfigError("solver.options.qp", self.name, "its package is not installed (daqp)") from None
+        self.daqp = daqp
+        self.H = np.ascontiguousarray(H.full())
+        nz = self.H.shape[0]
+        self.sense = np.r_[np.zeros(nz), np.where(eq, 5, 0)].astype(np.int32)
+        self.lam = [None] * n
+        self.settings = dict(self.options.get("daqp", {}))
+
+    def solve(self, q, J, bl, bu):
+        bl, bu = self.clip(bl), self.clip(bu)
+        dz = np.empty_like(q)
+        flags, iters = [], 0
+        for i in range(len(q)):
+            kw = {"dual_start": self.lam[i]} if self.lam[i] is not None else {}
+            x, _, flag, info = self.daqp.solve(self.H, q[i], np.ascontiguousarray(J[i]), bu[i], bl[i],
+                                               self.sense, **kw, **self.settings)
+            flags.append(flag)
+            iters = max(iters, int(info.get("iterations", 0)))
+            if flag == 1:
+                dz[i], self.lam[i] = x, np.asarray(info["lam"])
+            else:
+                dz[i], self.lam[i] = np.nan, None
+        bad = sorted({f for f in flags if f != 1})
+        return QpResult(dz, not bad, "qp solved" if not bad else f"daqp exit flags {bad}", iters,
+                        self.ITERATION_LIMIT in flags)
+
+
+class Conic(QpBackend):
+    """A CasADi ``conic`` plug-in (``conic``: daqp default, qrqp, proxqp, osqp, qpoases,
+    highs; ``qp_options``) mapped over the blocks in one call (``threads`` > 1: a thread
+    map), warm-started from the last multipliers. A block counts as solved when its step
+    satisfies the linearised constraints to QP_TOL."""
+
+    name, dense = "conic", False
+
+    def setup(self, H, J, eq, n):
+        plugin = self.options.get("conic", "daqp")
+        if plugin not in QP_OPTIONS or not ca.has_conic(plugin):
+            raise ConfigError("solver.options.conic", plugin, "QP solver not available here; try one of "
+                              + ", ".join(q for q in QP_OPTIONS if ca.has_conic(q)))
+        qp = ca.conic("rti_qp", plugin, {"h": H.sparsity(), "a": J},
+                      {**QP_OPTIONS[plugin], **self.options.get("qp_options", {})})
+        nz, ng = J.size2(), J.size1()
+        A = ca.MX.sym("a", J)
+        q, lbx, ubx = (ca.MX.sym(k, nz) for k in ("q", "lbx", "ubx"))
+        lba, uba, lam_a, lam_x = ca.MX.sym("lba", ng), ca.MX.sym("uba", ng), ca.MX.sym("lam_a", ng), ca.MX.sym("lam_x", nz)
+        sol = qp(h=ca.DM(H), g=q, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx, lam_a0=lam_a, lam_x0=lam_x)
+        Adz = ca.mtimes(A, sol["x"])
+        viol = ca.mmax(ca.vertcat(ca.fmax(lba - Adz, 0), ca.fmax(Adz - uba, 0), ca.fmax(lbx - sol["x"], 0),
+                                  ca.fmax(sol["x"] - ubx, 0)))
+        one = ca.Function("rti_qp_block", [q, A, lbx, ubx, lba, uba, lam_x, lam_a],
+                          [sol["x"], sol["lam_x"], sol["lam_a"], viol])
+        threads = int(self.options.get("threads", 1))
+        self.qp = one.map(n, "thread", threads) if threads > 1 else one.map(n)
+        self.J_sp = ca.horzcat(*[J] * n) if n > 1 else J
+        self.nz, self.lam_x, self.lam_a = nz, np.zeros((nz, n)), np.zeros((ng, n))
+
+    def solve(self, q, J, bl, bu):
+        nz = self.nz
+        A = ca.DM(self.J_sp, np.ascontiguousarray(J).ravel())
+        dz, self.lam_x, self.lam_a, viol = self.qp(q.T, A, bl[:, :nz].T, bu[:, :nz].T, bl[:, nz:].T, bu[:, nz:].T,
+                                                    self.lam_x, self.lam_a)
+        dz, viol = np.asarray(dz).T.copy(), np.asarray(viol).ravel()
+        bad = ~(np.isfinite(viol) & (viol < QP_TOL) & np.isfinite(dz).all(axis=1))
+        dz[bad] = np.nan
+        if bad.any():
+            self.lam_x, self.lam_a = np.zeros_like(np.asarray(self.lam_x)), np.zeros_like(np.asarray(self.lam_a))
+        v = float(np.max(np.where(np.isfinite(viol), viol, np.inf)))
+        return QpResult(dz, not bad.any(), "qp solved" if not bad.any() else f"qp failed (violation {v:.3g})", 1)
+
+
+class Osqp(QpBackend):
+    """OSQP on the whole NLP's sparse QP: set up once, then q, bounds and J's values
+    updated and warm-started (``osqp``: OSQP settings)."""
+
+    name, dense, per_block = "osqp", False, False
+
+    def setup(self, H, J, eq, n):
+        import osqp
+
+        nx = J.size2()
+        # A = [I; J]: where J's nonzeros land in A's CSC data, found once
+        probe = to_csc(J, np.arange(1, J.nnz() + 1))
+        A = sp.vstack([sp.eye(nx, format="csc") * -1.0, probe], format="csc")
+        self.slot = np.nonzero(A.data > 0)[0][np.argsort(A.data[A.data > 0])]
+        self.A_data = np.where(A.data < 0, 1.0, 0.0)
+        A.data = self.A_data.copy()
+        A.data[self.slot] = 1.0
+        settings = {"verbose": False, "eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 20000,
+                    "polish": False, "warm_starting": True, "adaptive_rho": True}
+        settings.update(self.options.get("osqp", {}))
+        self.qp = osqp.OSQP()
+        self.qp.setup(sp.triu(to_csc(H), format="csc"), np.zeros(nx), A, -np.ones(A.shape[0]),
+                      np.ones(A.shape[0]), **settings)
+
+    def solve(self, q, J, bl, bu):
+        self.A_data[self.slot] = J[0]
+        self.qp.update(q=q[0], l=self.clip(bl[0]), u=self.clip(bu[0]), Ax=self.A_data)
+        res = self.qp.solve(raise_error=False)   # status checked here
+        ok = res.info.status_val == 1 and res.x is not None and bool(np.all(np.isfinite(res.x)))
+        dz = np.asarray(res.x)[None, :] if ok else np.full_like(q, np.nan)
+        return QpResult(dz, ok, res.info.status, int(res.info.iter), res.info.status in LIMIT_STATUSES)
+
+
+class Qpsolvers(QpBackend):
+    """Any back end of qpsolvers by name (``qpsolvers``: default clarabel; ``qp_options``)
+    on the whole NLP's sparse QP."""
+
+    name, dense, per_block = "qpsolvers", False, False
+
+    def setup(self, H, J, eq, n):
+        import qpsolvers
+
+        self.backend = self.options.get("qpsolvers", "clarabel")
+        if self.backend not in qpsolvers.available_solvers:
+            raise ConfigError("solver.options.qpsolvers", self.backend,
+                              f"not installed; qpsolvers has {', '.join(qpsolvers.available_solvers)}")
+        self.H, self.J_probe = to_csc(H), to_csc(J, np.zeros(J.nnz()))
+        self.eq, self.ineq, self.nz = np.nonzero(eq)[0], np.nonzero(~eq)[0], J.size2()
+
+    def solve(self, q, J, bl, bu):
+        import qpsolvers
+
+        nz, lo, hi = self.nz, self.clip(bl[0]), self.clip(bu[0])
+        M = self.J_probe.copy()
+        M.data = J[0]
+        M = M.tocsr()
+        lg, ug = lo[nz:], hi[nz:]
+        Ji, li, ui = M[self.ineq], lg[self.ineq], ug[self.ineq]
+        fin_hi, fin_lo = ui < self.inf, li > -self.inf
+        G = sp.vstack([Ji[fin_hi], -Ji[fin_lo]], format="csc")
+        prob = qpsolvers.Problem(self.H, q[0], G, np.r_[ui[fin_hi], -li[fin_lo]], M[self.eq].tocsc(),
+                                 lg[self.eq], lo[:nz], hi[:nz])
+        sol = qpsolvers.solve_problem(prob, solver=self.backend, **self.options.get("qp_options", {}))
+        ok = bool(sol.found) and sol.x is not None and bool(np.all(np.isfinite(sol.x)))
+        extras = sol.extras if isinstance(sol.extras, dict) else {}
+        dz = np.asarray(sol.x)[None, :] if ok else np.full_like(q, np.nan)
+        return QpResult(dz, ok, "found" if ok else "not found", int(extras.get("iter", 0) or 0))
+
+
+class Cvxpy(QpBackend):
+    """A cvxpy problem built once with parameters (DPP), so only data change per step
+    (``cvxpy``: its solver, default CLARABEL), on the whole NLP."""
+
+    name, dense, per_block = "cvxpy", False, False
+
+    def setup(self, H, J, eq, n):
+        import cvxpy as cp
+
+        nx, ng = J.size2(), J.size1()
+        self.dz, self.q = cp.Variable(nx), cp.Parameter(nx)
+        self.Jnz = cp.Parameter(J.nnz())
+        self.lo, self.hi = cp.Parameter(nx + ng), cp.Parameter(nx + ng)
+        # J dz as a sum over J's nonzeros: parameter x (selection of dz), DPP-affine
+        rows, cols = np.asarray(J.get_triplet()[0]), np.asarray(J.get_triplet()[1])
+        S_row = sp.csc_matrix((np.ones(len(rows)), (rows, np.arange(len(rows)))), shape=(ng, len(rows)))
+        S_col = sp.csc_matrix((np.ones(len(cols)), (np.arange(len(cols)), cols)), shape=(len(cols), nx))
+        Jdz = S_row @ cp.multiply(self.Jnz, S_col @ self.dz)
+        L = np.linalg.cholesky(H.full()).T
+        obj = 0.5 * cp.sum_squares(L @ self.dz) + self.q @ self.dz
+        self.prob = cp.Problem(cp.Minimize(obj), [self.dz >= self.lo[:nx], self.dz <= self.hi[:nx],
+                                                  Jdz >= self.lo[nx:], Jdz <= self.hi[nx:]])
+        self.backend = self.options.get("cvxpy", "CLARABEL")
+
+    def solve(self, q, J, bl, bu):
+        self.q.value, self.Jnz.value = q[0], J[0]
+        self.lo.value, self.hi.value = self.clip(bl[0]), self.clip(bu[0])
+        try:
+            self.prob.solve(solver=self.backend, warm_start=True)
+        except Exception as exc:   # noqa: BLE001 - cvxpy raises SolverError on a failed solve
+            return QpResult(np.full_like(q, np.nan), False, f"{type(exc).__name__}: {exc}", 0)
+        ok = self.prob.status == "optimal" and self.dz.value is not None
+        iters = self.prob.solver_stats.num_iters if self.prob.solver_stats else 0
+        dz = np.asarray(self.dz.value)[None, :] if ok else np.full_like(q, np.nan)
+        return QpResult(dz, ok, self.prob.status, int(iters or 0))
+
+
+BACKENDS = {b.name: b for b in (Daqp, Conic, Osqp, Qpsolvers, Cvxpy)}
+
+
+def backend(name: str, options: dict) -> QpBackend:
+    if name not in BACKENDS:
+        raise ConfigError("solver.options.qp", name, f"unknown QP back end; known: {', '.join(BACKENDS)}")
+    return BACKENDS[name](options)
