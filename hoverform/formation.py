@@ -172,9 +172,20 @@ class Formation:
         psi = float(psi)
         if not math.isfinite(psi):
             raise ConfigError("psi", psi, "heading must be finite")
-        c, s = math.cos(psi), math.sin(psi)
-        a, b = self.offsets[:, 0], self.offsets[:, 1]
-        return np.column_stack((c * a - s * b, s * a + c * b))
+        return rotate(self.offsets, psi)
+
+
+def rotate(offsets: np.ndarray, psi) -> np.ndarray:
+    """Rot(psi) r: body-frame offsets (..., 2) (x ahead, y left, m) in the inertial frame
+    for headings psi (rad), broadcast against offsets[..., 0]; the one copy of the rotation."""
+    c, s = np.cos(psi), np.sin(psi)
+    a, b = offsets[..., 0], offsets[..., 1]
+    return np.stack([c * a - s * b, s * a + c * b], axis=-1)
+
+
+def slots(p_c: np.ndarray, psi_c, offsets: np.ndarray) -> np.ndarray:
+    """Every craft's slot p_c + Rot(psi_c) r_k (m, inertial), V_c at p_c (2,) heading psi_c."""
+    return p_c + rotate(offsets, psi_c)
 
 
 # ---- generators -----------------------------------------------------------------------------

@@ -8,15 +8,14 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from .formation import slots
+
 BOUND = 0.05  # m, the thesis's formation bound
 
 
 def vector_error(pos: np.ndarray, psi_c: float, offsets: np.ndarray) -> np.ndarray:
     """|p_k - (p_c + Rot(psi_r(s_c)) r_k)| per craft (0 for V_c); pos (n + 1, 2) inertial."""
-    c, s = np.cos(psi_c), np.sin(psi_c)
-    a, b = offsets[:, 0], offsets[:, 1]
-    target = pos[0] + np.stack([c * a - s * b, s * a + c * b], axis=1)
-    return np.linalg.norm(pos - target, axis=1)
+    return np.linalg.norm(pos - slots(pos[0], psi_c, offsets), axis=1)
 
 
 def min_separation(pos: np.ndarray) -> float:

@@ -29,6 +29,7 @@ import numpy as np
 from .config import MpcConfig, SolverConfig
 from .ocp.spatial import SpatialOCP
 from .ocp.temporal import TemporalOCP
+from .formation import rotate
 from .path import Path
 from .reference import References
 from .solvers import make as make_solver
@@ -226,10 +227,8 @@ class TimeReference:
             t.append(t[-1] + dt)
         self.t, self.sigma = np.array(t), np.array(sig)
         psi = path.heading(self.sigma)
-        c, s = np.cos(psi), np.sin(psi)
         base = path.position(self.sigma)
-        a, b = refs.offsets[:, 0:1], refs.offsets[:, 1:2]
-        self.rel = np.stack([c * a - s * b, s * a + c * b], axis=-1)        # (n, M, 2)
+        self.rel = rotate(refs.offsets[:, None, :], psi[None, :])             # (n, M, 2)
         self.pos = base[None] + self.rel
         s_k = np.stack([np.interp(self.sigma, refs.sigma, sk) for sk in refs.s_of_sigma])
         self.u = refs.u_r_at(s_k)

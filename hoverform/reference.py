@@ -34,7 +34,7 @@ import numpy as np
 
 from .config import ReferenceConfig
 from .errors import ConfigError
-from .formation import Formation
+from .formation import Formation, rotate
 from .path import OK, Path
 
 GRID = 0.002      # m, finest table resolution along each craft's own arc length
@@ -108,14 +108,12 @@ class References:
         sigma = np.union1d(uniform, sw)
         n_craft = len(offsets)
         pos, psi = path.position(sigma), path.heading(sigma)
-        c, s = np.cos(psi), np.sin(psi)
         self.sigma = sigma
         self.s_of_sigma = np.empty((n_craft, len(sigma)))
         self.d_of_sigma = np.empty((n_craft, len(sigma)))
         self.valid = np.empty((n_craft, len(sigma)), bool)
-        for k, (a, b) in enumerate(offsets):
-            p = pos + np.stack([c * a - s * b, s * a + c * b], axis=-1)
-            pr = path.project(p)
+        for k in range(n_craft):
+            pr = path.project(pos + rotate(offsets[k], psi))
             self.s_of_sigma[k], self.d_of_sigma[k] = pr.s, pr.d
             self.valid[k] = pr.status == OK
         start = int(np.searchsorted(sigma, profile.s_start - 1e-12))

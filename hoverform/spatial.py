@@ -20,17 +20,10 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .vehicle import VehicleParams
+from .vehicle import VehicleParams, body_accel
 
 N_XI = 5
 Q_MIN = 0.1  # lower bound on 1 - d kappa: keeps every craft off the curve's centre
-
-
-def body_rates(u, v, r, U, p: VehicleParams, lib=ca):
-    """Body-frame accelerations (du/dt, dv/dt, dr/dt) of eq. 2-7."""
-    return (v * r - p.du / p.m * u + U[0] / p.m,
-            -u * r - p.dv / p.m * v,
-            -p.dr / p.Iz * r + U[1] / p.Iz)
 
 
 def progress_speed(xi, kappa, lib=np):
@@ -43,7 +36,7 @@ def rates(xi, U, kappa, p: VehicleParams, lib=np):
     """d xi / ds (division form): for simulation and tests, valid where s' > 0."""
     u, v, r, e = xi[0], xi[1], xi[2], xi[4]
     sd = progress_speed(xi, kappa, lib)
-    du, dv, dr = body_rates(u, v, r, U, p, lib)
+    du, dv, dr = body_accel(u, v, r, U[0], U[1], p)
     dd = u * lib.sin(e) + v * lib.cos(e)
     out = (du / sd, dv / sd, dr / sd, dd / sd, r / sd - kappa)
     return ca.vertcat(*out) if lib is ca else np.array(out)
@@ -54,7 +47,7 @@ def residual(xi, dxi_ds, U, kappa, p: VehicleParams):
     u, v, r, d, e = (xi[i] for i in range(N_XI))
     w = u * ca.cos(e) - v * ca.sin(e)
     q = 1 - d * kappa
-    du, dv, dr = body_rates(u, v, r, U, p)
+    du, dv, dr = body_accel(u, v, r, U[0], U[1], p)
     dd = u * ca.sin(e) + v * ca.cos(e)
     rhs = ca.vertcat(q * du, q * dv, q * dr, q * dd, q * r - kappa * w)
     return w * dxi_ds - rhs, w, q

@@ -35,6 +35,7 @@ import numpy as np
 
 from .config import UpdaterConfig
 from .errors import ConfigError
+from .formation import slots
 
 TRACK, SLOW, OFF = "track", "slow", "off"
 
@@ -77,10 +78,7 @@ def gains(cfg: UpdaterConfig, k2_signs: np.ndarray) -> Gains:
 
 def along_track(pos: np.ndarray, offsets: np.ndarray, psi_c: float) -> np.ndarray:
     """How far each craft is behind its slot p_c + Rot(psi_c) r_k, along the formation's heading (m)."""
-    c, s = np.cos(psi_c), np.sin(psi_c)
-    a, b = offsets[:, 0], offsets[:, 1]
-    slot = pos[0] + np.stack([c * a - s * b, s * a + c * b], axis=1)
-    return (slot - pos) @ np.array([c, s])
+    return (slots(pos[0], psi_c, offsets) - pos) @ np.array([np.cos(psi_c), np.sin(psi_c)])
 
 
 def ekc(pos: np.ndarray, offsets: np.ndarray) -> np.ndarray:

@@ -81,32 +81,27 @@ UNSUPPORTED = {
 }
 
 
+def body_accel(u, v, r, tau1, tau2, p: VehicleParams) -> tuple:
+    """Body-frame accelerations (du/dt, dv/dt, dr/dt) of eq. 2-7 (m/s^2, rad/s^2): the one
+    copy of the body dynamics, on NumPy arrays or CasADi symbols alike."""
+    return (v * r - p.du / p.m * u + tau1 / p.m,
+            -u * r - p.dv / p.m * v,
+            -p.dr / p.Iz * r + tau2 / p.Iz)
+
+
 def rates_np(x: np.ndarray, U: np.ndarray, p: VehicleParams) -> np.ndarray:
     """Time derivative of states ``x`` (..., 6) under inputs ``U`` (..., 2); NumPy, vectorised."""
     _, _, psi, u, v, r = np.moveaxis(x, -1, 0)
     t1, t2 = np.moveaxis(U, -1, 0)
     c, s = np.cos(psi), np.sin(psi)
-    return np.stack([
-        u * c - v * s,
-        u * s + v * c,
-        r,
-        v * r - p.du / p.m * u + t1 / p.m,
-        -u * r - p.dv / p.m * v,
-        -p.dr / p.Iz * r + t2 / p.Iz,
-    ], axis=-1)
+    return np.stack([u * c - v * s, u * s + v * c, r, *body_accel(u, v, r, t1, t2, p)], axis=-1)
 
 
 def rates_ca(x, U, p: VehicleParams):
     """The same dynamics on CasADi symbols (column vectors 6x1, 2x1)."""
     psi, u, v, r = x[2], x[3], x[4], x[5]
-    return ca.vertcat(
-        u * ca.cos(psi) - v * ca.sin(psi),
-        u * ca.sin(psi) + v * ca.cos(psi),
-        r,
-        v * r - p.du / p.m * u + U[0] / p.m,
-        -u * r - p.dv / p.m * v,
-        -p.dr / p.Iz * r + U[1] / p.Iz,
-    )
+    return ca.vertcat(u * ca.cos(psi) - v * ca.sin(psi), u * ca.sin(psi) + v * ca.cos(psi), r,
+                      *body_accel(u, v, r, U[0], U[1], p))
 
 
 def dynamics(p: VehicleParams) -> ca.Function:
