@@ -370,7 +370,7 @@ def check_fault_job(job: Path, opts: dict) -> tuple[int, list[str]]:
         problems.append(f"{job.name}: injected steps {sorted(set(expected) - failed)} not counted as failures")
     if rec["solver_failures"] != len(failed):
         problems.append(f"{job.name}: record solver_failures {rec['solver_failures']} != {len(failed)} failed steps")
-    fallbacks = int((vc["mode"] == "fallback").sum())
+    fallbacks = int((vc["plan"] == "fallback").sum())
     if rec.get("solver_fallbacks") != fallbacks:
         problems.append(f"{job.name}: record solver_fallbacks {rec.get('solver_fallbacks')} != {fallbacks}")
     texts = rerun_log.read_text(job / records.RRD_FILE, "events")
@@ -379,7 +379,7 @@ def check_fault_job(job: Path, opts: dict) -> tuple[int, list[str]]:
         problems.append(f"{job.name}: {len(logged)} injected faults in run.rrd, {len(expected)} expected")
     if rerun_log.recording_status(job / records.RRD_FILE) != rerun_log.COMPLETE:
         problems.append(f"{job.name}: recording {rerun_log.recording_status(job / records.RRD_FILE)}")
-    braked = bool(len(vc)) and vc["mode"].iloc[-1] == "braking"
+    braked = bool(len(vc)) and vc["plan"].iloc[-1] == "braking"
     if braked and rec["status"] != "failed":
         problems.append(f"{job.name}: braked but status {rec['status']}")
     if rec["status"] == "failed" and not any(t.startswith("run failed") for t in texts):

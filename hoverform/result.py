@@ -4,7 +4,9 @@
 provenance: bench adds those). ``RunResult.steps``: one row per (step, craft),
 columns listed in ``STEP_COLUMNS`` (times in s: ``solve_time`` around
 the solver call; ``t_params``/``t_solve``/``t_extract`` its breakdown;
-``t_step`` the whole control step from measurement to inputs). ``RunResult.events``: dicts with keys
+``t_step`` the whole control step from measurement to inputs; ``mode`` the velocity
+updater's: track, slow, off; ``plan`` where the inputs came from: solved, fallback,
+braking, none after OFF). ``RunResult.events``: dicts with keys
 ``step``, ``t``, ``kind``, ``craft``, ``detail`` (impulse, failure, slow_down,
 off, solver_failure, fallback, braking, stalled, domain).
 """
@@ -23,7 +25,7 @@ STEP_COLUMNS = (
     "s", "d", "e_psi", "x", "y", "psi", "u", "v", "r", "tau1", "tau2",
     "d_ref", "u_r", "u_rf", "lat_err", "ekc", "formation_err",
     "solve_time", "iterations", "solver_ok", "solver_result", "objective",
-    "t_params", "t_solve", "t_extract", "t_step", "mode",
+    "t_params", "t_solve", "t_extract", "t_step", "mode", "plan",
 )
 #: ``solver_result``: converged | unconverged (stopped at its iteration or time limit;
 #: its point is used when feasible) | failed | rescued (an RTI step whose QP failed,
@@ -55,6 +57,7 @@ class StepData:
     solver_ok: bool
     objective: float
     mode: str                # updater mode: track, slow, off
+    plan: str = "none"       # where the inputs came from: solved, fallback, braking (solver), none (OFF)
     timing: dict = field(default_factory=dict)   # t_params, t_solve, t_extract (s)
     solver_result: str = "none"                  # see STEP_COLUMNS
     events: list = field(default_factory=list)

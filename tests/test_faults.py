@@ -177,7 +177,7 @@ def test_injected_failures_fall_back_and_are_counted_and_logged(tmp_path):
     assert s["status"] == "ok" and s["n_steps"] == 12
     assert s["solver_failures"] == 2 and s["solver_fallbacks"] == 2
     assert list(vc.index[~vc.solver_ok.astype(bool)]) == [5, 9]
-    assert list(vc.index[vc["mode"] == "fallback"]) == [5, 9]
+    assert list(vc.index[vc["plan"] == "fallback"]) == [5, 9]
     assert np.isfinite(result.steps[["tau1", "tau2"]].to_numpy()).all()
     events = read_text(rrd, "events")
     failures = [e for e in events if e.startswith("solver_failure")]
@@ -191,7 +191,7 @@ def test_injected_failures_fall_back_and_are_counted_and_logged(tmp_path):
 def test_a_nan_solution_never_reaches_the_plant(tmp_path):
     result, vc, rrd = run_faulty(tmp_path, steps=10, options={"fail_at": [3, 4], "mode": "nan"})
     assert result.summary["solver_failures"] == 2 and result.summary["solver_fallbacks"] == 2
-    assert list(vc.index[vc["mode"] == "fallback"]) == [3, 4]
+    assert list(vc.index[vc["plan"] == "fallback"]) == [3, 4]
     assert np.isfinite(result.steps[["x", "y", "u", "v", "tau1", "tau2"]].to_numpy()).all()
     assert sum("injected nan" in e for e in read_text(rrd, "events")) == 2
 
@@ -200,7 +200,7 @@ def test_a_solve_past_the_time_cap_is_a_failure(tmp_path):
     cap = 0.5
     result, vc, rrd = run_faulty(tmp_path, steps=8, time_cap=cap, options={"fail_at": [3], "mode": "slow"})
     over = vc.solve_time > cap
-    assert over[3] and vc.solve_time[3] >= 1.5 * cap and not vc.solver_ok[3] and vc["mode"][3] == "fallback"
+    assert over[3] and vc.solve_time[3] >= 1.5 * cap and not vc.solver_ok[3] and vc["plan"][3] == "fallback"
     assert result.summary["solver_failures"] == int(over.sum()) == int((~vc.solver_ok.astype(bool)).sum())
     assert any(e.startswith("solver_failure") and ": time cap 0.5 s exceeded (injected slow at step 3" in e
                for e in read_text(rrd, "events"))
@@ -211,7 +211,7 @@ def test_max_failures_in_a_row_brake_and_end_the_run_with_everything_saved(tmp_p
     s = result.summary
     assert s["status"] == "failed" and "4 step(s) in a row" in s["error"] and "braked" in s["error"]
     assert s["n_steps"] == 8 and list(vc.index) == list(range(8))
-    assert list(vc["mode"][4:]) == ["fallback"] * 3 + ["braking"]
+    assert list(vc["plan"][4:]) == ["fallback"] * 3 + ["braking"]
     assert s["solver_failures"] == 4 and s["solver_fallbacks"] == 3
     last = result.steps[result.steps.step == 7]
     assert (last.tau1 == hoverform.RunConfig().vehicle.tau1_min).all()
@@ -224,7 +224,7 @@ def test_max_failures_in_a_row_brake_and_end_the_run_with_everything_saved(tmp_p
 def test_a_failure_with_no_plan_to_fall_back_on_brakes_at_once(tmp_path):
     result, vc, _ = run_faulty(tmp_path, options={"fail_at": [0]})
     assert result.summary["status"] == "failed" and result.summary["n_steps"] == 1
-    assert list(vc["mode"]) == ["braking"] and result.summary["solver_fallbacks"] == 0
+    assert list(vc["plan"]) == ["braking"] and result.summary["solver_fallbacks"] == 0
 
 
 # --------------------------------------------------------------------------- the path's domain

@@ -1,0 +1,314 @@
+"""The closed loop: every Ts, measure -> events -> update -> control -> record.
+
+The plant (hoverform.plant), the controller (hoverform.mpc) and the velocity
+updater (hoverform.updater) are kept apart, as do-mpc keeps simulator,
+controller and estimator; :class:`ClosedLoop` owns only their order and the
+run's end: the end of the path (``ok``), a formation switched off and stopped
+(``off``), or a failure (``failed``: a craft left the path's domain, the
+solver failed with no plan to fall back on, the plant diverged). The
+controller and the updater see the *measured* positions; every figure is
+computed from the true state.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from . import metrics, updater
+from .dubins import wrap_angle
+from .mpc import BRAKING, Plan, braking
+from .path import STATUS_REASON
+from .plant import Plant
+from .result import STEP_COLUMNS, Observer, RunResult, StepData
+
+STOPPED = 0.01      # m/s: below this every craft counts as stopped after OFF
+STOP_TIMEOUT = 20.0  # s of braking after OFF before the run is ended anyway
+
+
+class DomainExit(Exception):
+    """A craft left the domain of the path coordinates (before start, after end, curve centre)."""
+
+    def __init__(self, craft: int, reason: str, xy):
+        self.craft, self.reason = craft, reason
+        super().__init__(f"craft {craft} at ({xy[0]:.3f}, {xy[1]:.3f}) left the path's domain: {reason}")
+
+
+@dataclass
+class Measured:
+    """What one step knows before it acts (arrays over craft, V_c first)."""
+
+    step: int
+    t: float                 # s
+    state: np.ndarray        # (n, 6) true plant state
+    meas: np.ndarray         # (n, 6) as measured (noisy x, y)
+    s: np.ndarray            # measured arc lengths (n,)
+    d: np.ndarray            # measured lateral offsets (n,)
+
+    @property
+    def s_c(self) -> float:
+        return float(self.s[0])
+
+
+@dataclass
+class Errors:
+    """The formation's errors at one step: true (figures) and as measured (decisions)."""
+
+    ekc: np.ndarray          # |r_k| - |p_k - p_c| (true)
+    vector: np.ndarray       # |p_k - slot_k| (true)
+    shaping: np.ndarray      # the updater's E (E_kc or along-track), as measured
+    safety: float            # E_m: the largest measured vector error (t1 and t2 act on it)
+
+
+class ClosedLoop:
+    """One run of ``setup`` (hoverform.run.Setup) on ``plant``; :meth:`run` steps it to its end."""
+
+    def __init__(self, setup, plant: Plant, observer: Observer | None = None):
+        self.su, self.plant, self.observer = setup, plant, observer
+        cfg = setup.cfg
+        self.cfg, self.Ts = cfg, cfg.mpc.sample_time
+        self.window = max(0.5, 3.0 * cfg.reference.u_ref * cfg.mpc.sample_time)   # m, projection search
+        self.noisy = cfg.plant.position_noise > 0
+        sc = cfg.scenario
+        self.pending = sorted([("impulse", e) for e in sc.impulses] + [("failure", f) for f in sc.failures],
+                              key=lambda kv: kv[1].at_s)
+        n = len(setup.offsets)
+        self.s_guess = setup.refs.start_coords()[0] if sc.initial == "formation" else np.full(n, sc.line_start_s)
+        self.rows, self.events, self.off_since, self.last_mode = [], [], None, None
+        self.info = run_info(setup)
+
+    # -- the phases of one step ---------------------------------------------------
+    def measure(self, step: int) -> Measured:
+        """The plant's state and its measurement, projected on the path (DomainExit off it)."""
+        state, meas = self.plant.state, self.plant.measure()
+        pr = self.su.path.project(meas[:, :2], self.s_guess, self.window)
+        if not pr.ok.all():
+            k = int(np.argmax(~pr.ok))
+            raise DomainExit(k, STATUS_REASON[int(pr.status[k])], state[k, :2])
+        self.s_guess = pr.s
+        return Measured(step, step * self.Ts, state, meas, pr.s, pr.d)
+
+    def fire_events(self, m: Measured) -> list[dict]:
+        """The scenario's impulses and failures whose V_c arc length has come (acting on the plant now)."""
+        out = []
+        while self.pending and self.pending[0][1].at_s <= m.s_c:
+            kind, ev = self.pending.pop(0)
+            psi_k = float(self.su.path.heading(m.s[ev.craft]))
+            if kind == "impulse":
+                self.plant.impulse(ev.craft, psi_k, ev.direction, ev.magnitude)
+                detail = f"{ev.direction} {ev.magnitude} N s"
+            else:
+                self.plant.fail(ev.craft)
+                detail = "stopped dead, no actuation"
+            out.append({"step": m.step, "t": m.t, "kind": kind, "craft": ev.craft, "detail": detail})
+        if out:
+            m.state = self.plant.state
+            m.meas = np.c_[m.meas[:, :2], m.state[:, 2:]] if self.noisy else m.state
+        return out
+
+    def errors(self, m: Measured, psi_c: float) -> tuple[Errors, np.ndarray]:
+        """(the step's errors, the true path coordinates for the figures)."""
+        su, cfg = self.su, self.cfg
+        true_xy = m.state[:, :2]
+        E = updater.ekc(true_xy, su.offsets)
+        verr = metrics.vector_error(true_xy, psi_c, su.offsets)
+        e_psi = wrap_angle(m.state[:, 2] - su.path.heading(m.s))
+        if self.noisy:       # the updater sees what the controller sees
+            pm = m.meas[:, :2]
+            tr = su.path.project(true_xy, m.s, self.window)
+            true_coords = np.stack([tr.s, tr.d, e_psi], axis=1)
+            E_m, verr_m = updater.ekc(pm, su.offsets), metrics.vector_error(pm, psi_c, su.offsets)
+        else:
+            pm, E_m, verr_m = true_xy, E, verr
+            true_coords = np.stack([m.s, m.d, e_psi], axis=1)
+        shaping = E_m if cfg.velocity_updater.error == "ekc" else updater.along_track(pm, su.offsets, psi_c)
+        return Errors(E, verr, shaping, updater.safety_error(verr_m)), true_coords
+
+    def update(self, err: Errors) -> tuple[str, np.ndarray]:
+        """(mode, speed factor per craft): Algorithm 4 in space; in time only the safety stop."""
+        cfg, n = self.cfg, len(self.su.offsets)
+        if cfg.mpc.formulation == "spatial":
+            return updater.update(err.shaping, err.safety, cfg.velocity_updater, self.su.gains)
+        if cfg.velocity_updater.enabled and err.safety >= cfg.velocity_updater.t1:
+            return updater.OFF, np.zeros(n)      # time is the reference: only the safety stop
+        return updater.TRACK, np.ones(n)
+
+    def control(self, m: Measured, mode: str, factor: np.ndarray, err: Errors,
+                events: list) -> tuple[str, Plan | None, np.ndarray]:
+        """(mode, plan, inputs): brake once OFF (for good), else the controller's plan."""
+        if mode == updater.OFF or self.off_since is not None:
+            if self.off_since is None:
+                self.off_since = m.t
+                events.append({"step": m.step, "t": m.t, "kind": "off", "craft": -1,
+                               "detail": f"E_m = {err.safety:.3f} m >= t1"})
+            return updater.OFF, None, braking(m.state, self.cfg.vehicle)
+        coords = np.stack([m.s, m.d, wrap_angle(m.state[:, 2] - self.su.path.heading(m.s))], axis=1)
+        ctrl = self.su.controller
+        if m.step == 0:     # the first plan is computed before the start, as on a real craft
+            t0 = time.perf_counter()
+            ctrl.control(m.t, m.meas, coords, factor)
+            self.info["prepare_time_s"] = time.perf_counter() - t0
+        plan = ctrl.control(m.t, m.meas, coords, factor)
+        if not plan.ok:
+            events.append({"step": m.step, "t": m.t, "kind": "solver_failure", "craft": -1,
+                           "detail": f"{plan.status}; {plan.mode}"})
+        if mode == updater.SLOW and self.last_mode != updater.SLOW:
+            events.append({"step": m.step, "t": m.t, "kind": "slow_down", "craft": -1,
+                           "detail": f"E_m = {err.safety:.3f} m >= t2"})
+        return mode, plan, plan.inputs
+
+    def record(self, data: StepData, plan: Plan | None, t_step: float) -> None:
+        stalled = plan.stalled if plan is not None and plan.stalled is not None else np.zeros(len(data.state), bool)
+        self.rows.append(_rows(data, stalled, t_step))
+        self.events += data.events
+        self.last_mode = data.mode
+        if self.observer:
+            self.observer.on_step(data)
+
+    # -- the loop --------------------------------------------------------------------
+    def step(self, step: int) -> tuple[str | None, str | None]:
+        """One sample time; (status, error) once the run has ended, else (None, None)."""
+        t_step0 = time.perf_counter()
+        m = self.measure(step)
+        events = self.fire_events(m)
+        psi_c = float(self.su.path.heading(m.s_c))
+        err, true_coords = self.errors(m, psi_c)
+        u_r = self.su.refs.u_r_at(self.su.refs.slot_s_at(m.s_c)[:, None])[:, 0]    # each slot's speed
+        mode, factor = self.update(err)
+        mode, plan, inputs = self.control(m, mode, factor, err, events)
+        # measurement to inputs: the controller's whole step (less the untimed first plan)
+        t_step = time.perf_counter() - t_step0 - (self.info.get("prepare_time_s", 0.0) if step == 0 else 0.0)
+        self.record(_step_data(self.su, m, true_coords, inputs, u_r, factor, err, plan, mode, events), plan, t_step)
+        if plan is not None and plan.mode == BRAKING:
+            return "failed", (f"solver failed {self.su.controller.failures} step(s) in a row with no plan to "
+                              f"fall back on ({plan.status}); braked")
+        if self.off_since is not None and (np.all(np.abs(m.state[~self.plant.failed, 3:5]) < STOPPED)
+                                           or m.t - self.off_since > STOP_TIMEOUT):
+            return "off", None
+        if m.s_c >= self.su.refs.profile.s_end and self.off_since is None:
+            return "ok", None
+        self.plant.step(inputs, self.Ts)
+        if not np.all(np.isfinite(self.plant.state)):
+            return "failed", "plant state became non-finite"
+        return None, None
+
+    def run(self) -> RunResult:
+        t_wall = time.perf_counter()
+        if self.observer:
+            self.observer.on_start(self.info)
+        status, error = None, None
+        try:
+            for step in range(self.cfg.max_steps):
+                status, error = self.step(step)
+                if status is not None:
+                    break
+            else:   # a step budget, not a fault: reached_end says whether the path was done; OFF stays off
+                status = "off" if self.off_since is not None else "ok"
+        except DomainExit as exc:
+            status, error = "failed", str(exc)
+            self.events.append({"step": len(self.rows), "t": len(self.rows) * self.Ts, "kind": "domain",
+                                "craft": exc.craft, "detail": exc.reason})
+        except BaseException as exc:
+            if self.observer:
+                self.observer.on_end(None, exc)
+            raise
+        result = _result(self.su, self.rows, self.events, status, error, self.info, time.perf_counter() - t_wall)
+        if self.observer:
+            self.observer.on_end(result, None)
+        return result
+
+
+def run_info(su) -> dict:
+    nlp = su.controller.ocp.nlp
+    n_ocp = su.controller.ocp.n_craft
+    scale = len(su.offsets) // n_ocp
+    sizes = {k: v * scale if k.startswith(("nlp_", "n_dyn", "n_init", "n_path")) else v
+             for k, v in nlp.sizes.items()}
+    return {
+        "craft_names": ["Vc", *su.formation.names],
+        "offsets": su.offsets.tolist(),
+        "path_xy": su.path.sample(max(200, int(su.path.length / 0.02))),
+        "switch_points": su.path.switch_points.tolist(),
+        "reference_xy": su.refs.reference_xy(),
+        "nlp": {**sizes, "nlp_blocks": scale},
+        "vehicle": vars(su.cfg.vehicle).copy(),
+        "s_end": su.refs.profile.s_end,
+        "n_points": su.cfg.mpc.n_points,
+    }
+
+
+def _step_data(su, m: Measured, coords, inputs, u_r, factor, err: Errors, plan: Plan | None, mode: str,
+               events: list) -> StepData:
+    s = coords[:, 0]
+    d_ref = su.refs.d_ref_at(s[:, None])[:, 0]
+    lat = coords[:, 1] - su.refs.d_exact_at(s[:, None])[:, 0]
+    N = su.cfg.mpc.n_points
+    return StepData(
+        step=m.step, t=m.t, s_c=m.s_c, state=m.state.copy(), path_coords=coords, inputs=inputs,
+        d_ref=d_ref, u_r=u_r, u_rf=u_r * factor, lat_err=lat, ekc=err.ekc, formation_err=err.vector,
+        horizon_xy=plan.horizon_xy if plan is not None else np.repeat(m.state[:, None, :2], N, 1),
+        solve_time=plan.solve_time if plan else 0.0, iterations=plan.iterations if plan else 0,
+        solver_ok=plan.ok if plan else True, objective=plan.objective if plan else float("nan"),
+        mode=mode, plan=plan.mode if plan else "none", timing=plan.timing if plan else {}, events=events,
+        solver_result=("rescued" if plan.rescued else plan.result) if plan else "none")
+
+
+def _rows(d: StepData, stalled: np.ndarray, t_step: float) -> dict:
+    """Column arrays of one step (one entry per craft)."""
+    n = len(d.state)
+    tm = d.timing
+    rep = lambda v: np.full(n, v)  # noqa: E731
+    return {
+        "step": rep(d.step), "t": rep(d.t), "craft": np.arange(n), "virtual": np.arange(n) == 0,
+        "s": d.path_coords[:, 0], "d": d.path_coords[:, 1], "e_psi": d.path_coords[:, 2],
+        "x": d.state[:, 0], "y": d.state[:, 1], "psi": d.state[:, 2],
+        "u": d.state[:, 3], "v": d.state[:, 4], "r": d.state[:, 5],
+        "tau1": d.inputs[:, 0], "tau2": d.inputs[:, 1],
+        "d_ref": d.d_ref, "u_r": d.u_r, "u_rf": d.u_rf, "lat_err": d.lat_err, "ekc": d.ekc,
+        "formation_err": d.formation_err,
+        "solve_time": rep(d.solve_time), "iterations": rep(d.iterations), "solver_ok": rep(d.solver_ok),
+        "solver_result": rep(d.solver_result),
+        "objective": rep(d.objective), "t_params": rep(tm.get("t_params", 0.0)),
+        "t_solve": rep(tm.get("t_solve", 0.0)), "t_extract": rep(tm.get("t_extract", 0.0)),
+        "t_step": rep(t_step), "mode": rep(d.mode), "plan": rep(d.plan),
+        "stalled": stalled.copy(),
+    }
+
+
+def _result(su, rows, events, status, error, info, wall) -> RunResult:
+    cols = list(STEP_COLUMNS) + ["stalled"]
+    steps = (pd.DataFrame({c: np.concatenate([r[c] for r in rows]) for c in cols}) if rows
+             else pd.DataFrame({c: [] for c in cols}))
+    cfg = su.cfg
+    summary = metrics.summarize(steps, cfg.mpc.sample_time) if rows else {"n_steps": 0}
+    members = steps[~steps.virtual.astype(bool)] if rows else steps
+    summary["min_separation_m"] = _min_sep(members)
+    summary.update({k: v for k, v in info["nlp"].items()})
+    at = [e.at_s for e in cfg.scenario.impulses]
+    if at and rows:
+        per = steps[steps.craft == 0]
+        err = members.groupby("step").formation_err.max().to_numpy()
+        summary["recovery_lengths_m"] = metrics.recoveries(per.s.to_numpy(), err, at)
+    summary.update({
+        "status": status if error is None else "failed", "error": error,
+        "reached_end": bool(rows) and status == "ok" and rows[-1]["s"][0] >= su.refs.profile.s_end,
+        "all_stopped": bool(rows) and bool(np.all(np.abs(steps[steps.step == steps.step.max()][["u", "v"]].to_numpy()) < STOPPED)),
+        "n_vehicles": len(su.offsets), "n_members": su.formation.n,
+        "stalled_steps": int(steps.stalled.sum()) if rows else 0,
+        "solver_fallbacks": int((steps[steps.craft == 0]["plan"] == "fallback").sum()) if rows else 0,
+        "wall_time_s": wall,
+        "prepare_time_s": info.get("prepare_time_s", float("nan")),
+    })
+    return RunResult(summary=summary, steps=steps, events=events, info=info)
+
+
+def _min_sep(members: pd.DataFrame) -> float:
+    if members.empty or members.craft.nunique() < 2:
+        return float("nan")
+    best = np.inf
+    for _, g in members.groupby("step"):
+        best = min(best, metrics.min_separation(g[["x", "y"]].to_numpy()))
+    return float(best)
