@@ -75,8 +75,8 @@ PRESETS = {
 #: measured by ``python -m bench +experiment=presets`` (README, departures)
 UNSUPPORTED = {
     "micro": (("lgl", "cgl", "lg", "radau"),
-              "the 58 g craft flies every formation kind inside 5 cm only with mpc.nodes=lgr (2.6-4.6 cm); "
-              "with lgl it ends off (0.3-0.6 m) and with cgl up to 10 cm: its yaw is 17 times slower "
+              "the 58 g craft flies every formation kind inside 5 cm only with mpc.nodes=lgr (2.5-4.6 cm); "
+              "with lgl it is 6-66 cm off (column and grid end off) and with cgl up to 9.4 cm: its yaw is 17 times slower "
               "(Iz/dr = 1.9 s) and its fans 150 times weaker than the MVWT's"),
 }
 
