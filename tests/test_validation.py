@@ -103,6 +103,7 @@ CHOICES = ["mpc.formulation", "mpc.nodes", "mpc.decomposition", "reference.offse
            "scenario.initial", "velocity_updater.error", "reference.speed", "mpc.input_scale"]
 BOOLS = ["mpc.warm_start", "velocity_updater.enabled", "scenario.fit_formation", "mpc.collocate_initial",
          "velocity_updater.slow_shape"]
+NULLABLE_BOOLS = ["mpc.collocate_initial"]     # None: each formulation's measured choice
 POSES = ["scenario.start", "scenario.goal"]
 NAMES = ["scenario.name", "vehicle.name", "vehicle.source", "solver.name", "solver.label", "mpc.name",
          "velocity_updater.name"]
@@ -214,7 +215,7 @@ def _bad_for(path: str):
                                 "approximated", "triangle", "line", "wedge", "grid", "column", "formation",
                                 "ekc", "along_track", "rigid", "thesis", "si", "actuator"))
     if path in BOOLS:
-        return SCALARS.filter(lambda v: not isinstance(v, bool))
+        return SCALARS.filter(lambda v: not isinstance(v, bool) and not (v is None and path in NULLABLE_BOOLS))
     if path in POSES:
         return st.one_of(SCALARS, st.lists(FLOATS, max_size=5).filter(lambda v: len(v) != 3),
                          st.tuples(st.text(max_size=2), FLOATS, FLOATS),
