@@ -1,0 +1,289 @@
+"""The whole controller step against its neighbours and its floor, side by side in one run.
+
+::
+
+    python -m bench.step_bench [--cases small,large] [--steps N] [--replay K] [--json FILE]
+
+For each case (``small``: the thesis triangle, nominal, 4 craft; ``large``: the
+scaling grid of 1024 members) it runs our fastest controller (``rti_daqp``)
+in the closed loop, records every solver call (parameters and warm guess),
+and replays the same OCPs through
+
+- **floor**: DAQP on the very QPs of our RTI (the same linearisation), timed
+  by DAQP's own clocks (setup + solve, no Python in between), summed over craft;
+- **sqpmethod+qrqp**: what a CasADi user writes first, one ``nlpsol("sqpmethod",
+  qpsol="qrqp")`` per craft on the SX block, warm-started from our guess,
+  summed over craft;
+- **do-mpc**: ``MPC.make_step`` on the same spatial model, tracking weights,
+  input bounds, horizon and references, one MPC per craft (its own
+  transcription: ``N - 1`` collocation intervals of degree 2 over the horizon,
+  its input-move penalty K_U |dU|^2, IPOPT), summed over craft
+  (``pip install -e ".[bench]"``; reported as not installed otherwise).
+
+Every row gives median and max per step, its ratio to our controller step
+(median over median) and what it solved (status, failures). The closed loop's
+own row gives its status and max formation error: a time without its
+accuracy is not a result. Replays beyond ``--replay`` steps (and, for do-mpc
+and sqpmethod at 1024 members, beyond the first ``--craft`` craft, scaled to
+all) are stated in the table. A benchmark, not a test: run it on a quiet
+machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+
+import numpy as np
+
+CASES = {
+    "small": {"name": "nominal, triangle (4 craft)", "over": {}},
+    "large": {"name": "scaling, grid of 1024 members", "over": {
+        "scenario": "scaling", "formation": {"kind": "grid", "size": 1024, "spacing": 0.6}}},
+}
+
+
+def _config(case: str, steps: int):
+    from hoverform import scenarios
+    from hoverform.config import FormationConfig, RunConfig, SolverConfig
+
+    over = CASES[case]["over"]
+    kw = {"solver": SolverConfig(name="rti_daqp"), "max_steps": steps}
+    if "scenario" in over:
+        kw["scenario"] = scenarios.get(over["scenario"])
+    if "formation" in over:
+        kw["formation"] = FormationConfig(**over["formation"])
+    return RunConfig(**kw)
+
+
+def closed_loop(case: str, steps: int):
+    """(setup, result, calls): our fastest controller in the closed loop, every solve recorded."""
+    from hoverform.loop import ClosedLoop
+    from hoverform.plant import Plant
+    from hoverform.run import build, initial_state
+
+    cfg = _config(case, steps)
+    t0 = time.perf_counter()
+    su = build(cfg)
+    setup_s = time.perf_counter() - t0
+    solver, calls = su.controller.solver, []
+    inner = solver.solve
+
+    def recording(p, x0):
+        calls.append((np.array(p, copy=True), np.array(x0, copy=True)))
+        return inner(p, x0)
+
+    solver.solve = recording
+    plant = Plant(cfg.plant.vehicle(cfg.vehicle), initial_state(su), cfg.plant.substeps, 0.0, 0)
+    result = ClosedLoop(su, plant).run()
+    return su, result, calls, setup_s
+
+
+def _stats(per_step: list) -> tuple[float, float]:
+    x = np.asarray(per_step, float)
+    return (float(np.median(x)), float(np.max(x))) if len(x) else (float("nan"), float("nan"))
+
+
+def floor(su, calls: list, replay: int) -> dict:
+    """DAQP's own clocks on the QPs of our RTI at the recorded points (summed over craft)."""
+    import daqp
+
+    from hoverform.solvers import make
+
+    rti = make(su.cfg.solver)
+    rti.build(su.controller.ocp.nlp)
+    qp = rti.qp
+    per_step, bad = [], 0
+    for p, x0 in calls[1:replay + 1]:           # calls[0]: the untimed first plan
+        X = x0.reshape(rti.n, rti.nz)
+        P = p.reshape(rti.n, rti.np_)
+        g, J, grad, _ = rti.linearise(X, P)
+        at = np.concatenate([X, g], axis=1)
+        bl, bu = qp.clip(rti.lo[None, :] - at), qp.clip(rti.hi[None, :] - at)
+        total = 0.0
+        for i in range(rti.n):
+            kw = {"dual_start": qp.lam[i]} if qp.lam[i] is not None else {}
+            _, _, flag, info = daqp.solve(qp.H, grad[i], np.ascontiguousarray(J[i]), bu[i], bl[i], qp.sense, **kw)
+            total += float(info.get("setup_time", 0.0)) + float(info.get("solve_time", 0.0))
+            qp.lam[i] = np.asarray(info["lam"]) if flag == 1 else None
+            bad += flag != 1
+        per_step.append(total)
+    return {"per_step": per_step, "note": f"{len(per_step)} steps, {bad} QPs not solved"}
+
+
+def _blocks(su):
+    nlp = su.controller.ocp.nlp
+    b = nlp.blocks
+    return b, len(b.lbz), b.fn.size1_in(1)
+
+
+def sqpmethod(su, calls: list, replay: int, craft: int) -> dict:
+    """One CasADi sqpmethod + qrqp per craft on the SX block, warm from our guess."""
+    import casadi as ca
+
+    b, nz, npar = _blocks(su)
+    z, p = ca.SX.sym("z", nz), ca.SX.sym("p", npar)
+    f, g = b.fn(z, p)
+    opts = {"qpsol": "qrqp", "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+            "print_header": False, "print_iteration": False, "print_time": False, "print_status": False,
+            "error_on_fail": False}
+    k = min(craft, b.n)
+    solvers = [ca.nlpsol(f"sqp{i}", "sqpmethod", {"x": z, "p": p, "f": f, "g": g}, opts) for i in range(k)]
+    per_step, ok, n = [], 0, 0
+    for pv, x0 in calls[1:replay + 1]:
+        X, P = x0.reshape(b.n, nz), pv.reshape(b.n, npar)
+        total = 0.0
+        for i in range(k):
+            t0 = time.perf_counter()
+            solvers[i](x0=X[i], p=P[i], lbx=b.lbz, ubx=b.ubz, lbg=b.lbg, ubg=b.ubg)
+            total += time.perf_counter() - t0
+            ok += bool(solvers[i].stats().get("success", False))
+            n += 1
+        per_step.append(total * b.n / k)
+    scaled = f", measured on {k} of {b.n} craft and scaled" if k < b.n else ""
+    return {"per_step": per_step, "note": f"{len(per_step)} steps{scaled}; {ok}/{n} solves converged"}
+
+
+def dompc(su, calls: list, replay: int, craft: int) -> dict:
+    """do-mpc's make_step on the same spatial model and cost, one MPC per craft."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import do_mpc
+    except ImportError:
+        return {"per_step": [], "note": 'not installed: pip install -e ".[bench]"'}
+    import casadi as ca
+
+    from hoverform import spatial
+
+    cfg, vp, mpc_cfg = su.cfg, su.cfg.vehicle, su.cfg.mpc
+    b, nz, npar = _blocks(su)
+    N, H = su.controller.ocp.N, mpc_cfg.horizon
+    k = min(craft, b.n)
+    data = {"kappa": np.zeros((k, N)), "dref": np.zeros((k, N)), "uref": np.zeros((k, N))}
+    nodes = np.asarray(su.controller.ocp.coll.tau)           # [-1, 1]
+    s_nodes = (nodes + 1.0) * H / 2.0
+
+    def make(i):
+        model = do_mpc.model.Model("continuous", "SX")
+        xi = model.set_variable("_x", "xi", shape=(5, 1))
+        U = model.set_variable("_u", "U", shape=(2, 1))
+        kap, dref, uref = (model.set_variable("_tvp", name) for name in ("kappa", "dref", "uref"))
+        model.set_rhs("xi", spatial.rates(xi, U, kap, vp, lib=ca))
+        model.setup()
+        m = do_mpc.controller.MPC(model)
+        m.settings.n_horizon = N - 1
+        m.settings.t_step = H / (N - 1)
+        m.settings.state_discretization = "collocation"
+        m.settings.collocation_deg = 2
+        m.settings.store_full_solution = False
+        m.settings.supress_ipopt_output()
+        lterm = mpc_cfg.K_d * (xi[3] - dref) ** 2 + mpc_cfg.K_u * (xi[0] - uref) ** 2
+        m.set_objective(lterm=lterm, mterm=ca.DM(0))
+        m.set_rterm(U=mpc_cfg.K_U)
+        m.bounds["lower", "_u", "U"] = np.array([vp.tau1_min, -vp.tau2_max])
+        m.bounds["upper", "_u", "U"] = np.array([vp.tau1_max, vp.tau2_max])
+        tvp = m.get_tvp_template()
+
+        def tvp_fun(_t):
+            for j in range(N):        # do-mpc's stages, read off our nodes (same horizon, same data)
+                at = j * H / (N - 1)
+                for name in ("kappa", "dref", "uref"):
+                    tvp["_tvp", j, name] = float(np.interp(at, s_nodes, data[name][i]))
+            return tvp
+
+        m.set_tvp_fun(tvp_fun)
+        m.setup()
+        return m
+
+    t0 = time.perf_counter()
+    ctrls = [make(i) for i in range(k)]
+    setup_s = time.perf_counter() - t0
+    per_step, failed = [], 0
+    for step, (pv, _) in enumerate(calls[:replay + 1]):
+        P = pv.reshape(b.n, npar)[:k]
+        xi0 = P[:, :5]
+        for j, name in enumerate(("kappa", "dref", "uref")):
+            data[name][:] = P[:, 5 + j * N:5 + (j + 1) * N]
+        total = 0.0
+        for i, m in enumerate(ctrls):
+            if step == 0:
+                m.x0 = xi0[i]
+                m.set_initial_guess()
+            t1 = time.perf_counter()
+            m.make_step(xi0[i])
+            total += time.perf_counter() - t1
+            failed += not bool(m.solver_stats.get("success", False))
+        if step:                       # the first call (cold, like our untimed first plan) is not timed
+            per_step.append(total * b.n / k)
+    scaled = f", measured on {k} of {b.n} craft and scaled" if k < b.n else ""
+    return {"per_step": per_step, "note": f"{len(per_step)} steps{scaled}; {failed} solves not successful; "
+                                          f"setup {setup_s:.1f} s"}
+
+
+def run_case(case: str, steps: int, replay: int, craft: int) -> dict:
+    su, result, calls, setup_s = closed_loop(case, steps)
+    s, st = result.summary, result.steps
+    vc = st[st.craft == 0]
+    ours_step = vc.t_step.to_numpy()[1:]
+    ours_solve = vc.solve_time.to_numpy()[1:]
+    out = {"case": CASES[case]["name"], "status": s["status"], "reached_end": s["reached_end"],
+           "n_steps": s["n_steps"], "formation_err_max_m": s["formation_err_max_m"], "setup_s": setup_s,
+           "rows": {}}
+    out["rows"]["ours: controller step (rti_daqp)"] = {"per_step": list(ours_step), "note": "measurement to inputs"}
+    out["rows"]["ours: solve (rti_daqp)"] = {"per_step": list(ours_solve), "note": "linearise + QPs"}
+    out["rows"]["floor: DAQP on the same QPs"] = floor(su, calls, replay)
+    out["rows"]["CasADi sqpmethod+qrqp per craft (SX)"] = sqpmethod(su, calls, min(replay, 20), craft)
+    out["rows"]["do-mpc make_step per craft"] = dompc(su, calls, min(replay, 20), craft)
+    return out
+
+
+def table(res: dict) -> str:
+    ref = _stats(res["rows"]["ours: controller step (rti_daqp)"]["per_step"])[0]
+    lines = [f"### {res['case']}: status {res['status']}, reached end {res['reached_end']}, "
+             f"{res['n_steps']} steps, max formation error {res['formation_err_max_m']:.4f} m, "
+             f"setup {res['setup_s']:.1f} s", "",
+             "| what | median (ms) | max (ms) | × our step | notes |", "|---|---|---|---|---|"]
+    for name, row in res["rows"].items():
+        med, mx = _stats(row["per_step"])
+        ratio = f"{med / ref:.2f}" if np.isfinite(med) and ref > 0 else "—"
+        cells = f"{med * 1e3:.3f} | {mx * 1e3:.3f}" if np.isfinite(med) else "— | —"
+        lines.append(f"| {name} | {cells} | {ratio} | {row['note']} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench.step_bench", description=__doc__.split("\n\n")[0])
+    p.add_argument("--cases", default="small,large", help="comma list of: " + ", ".join(CASES))
+    p.add_argument("--steps", type=int, default=300, help="closed-loop steps per case (default 300)")
+    p.add_argument("--replay", type=int, default=100, help="steps replayed through the floor (default 100; "
+                                                           "sqpmethod and do-mpc: at most 20)")
+    p.add_argument("--craft", type=int, default=16, help="craft replayed through sqpmethod and do-mpc at most")
+    p.add_argument("--json", default=None, help="also write the per-step figures here")
+    args = p.parse_args(argv)
+    cases = [c.strip() for c in args.cases.split(",") if c.strip()]
+    bad = [c for c in cases if c not in CASES]
+    if bad or not cases:
+        print(f"bench.step_bench: error: unknown case {bad[0] if bad else args.cases!r} "
+              f"(cases: {', '.join(CASES)})", file=sys.stderr)
+        return 2
+    for name, v in (("--steps", args.steps), ("--replay", args.replay), ("--craft", args.craft)):
+        if v < 1:
+            print(f"bench.step_bench: error: {name} {v} must be >= 1", file=sys.stderr)
+            return 2
+    results = []
+    for c in cases:
+        res = run_case(c, args.steps, args.replay, args.craft)
+        results.append(res)
+        print(table(res) + "\n", flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, default=float)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,25 @@
+"""bench.step_bench: the side-by-side step benchmark runs and reports every row (no timing asserted)."""
+
+import pytest
+
+from bench import step_bench
+
+
+def test_a_short_run_reports_every_row_with_its_accuracy():
+    res = step_bench.run_case("small", steps=6, replay=2, craft=2)
+    assert res["status"] == "ok" and res["n_steps"] == 6 and res["formation_err_max_m"] < 0.05
+    rows = res["rows"]
+    assert set(rows) == {"ours: controller step (rti_daqp)", "ours: solve (rti_daqp)", "floor: DAQP on the same QPs",
+                         "CasADi sqpmethod+qrqp per craft (SX)", "do-mpc make_step per craft"}
+    assert len(rows["ours: controller step (rti_daqp)"]["per_step"]) == 5          # the first plan is untimed
+    assert rows["floor: DAQP on the same QPs"]["note"] == "2 steps, 0 QPs not solved"
+    assert "measured on 2 of 4 craft and scaled" in rows["CasADi sqpmethod+qrqp per craft (SX)"]["note"]
+    text = step_bench.table(res)
+    assert "max formation error" in text and "| floor: DAQP on the same QPs |" in text
+
+
+@pytest.mark.parametrize("argv, why", [(["--cases", "huge"], "unknown case 'huge'"),
+                                       (["--steps", "0"], "--steps 0 must be >= 1")])
+def test_bad_arguments_are_one_line_errors(argv, why, capsys):
+    assert step_bench.main(argv) == 2
+    assert why in capsys.readouterr().err
