@@ -147,7 +147,7 @@ class References:
         breaks = [np.unique(np.r_[sk_all[k, at_switch], path.switch_points[
             (path.switch_points > s_lo[k]) & (path.switch_points < s_top[k])]]) for k in range(n_craft)]
         nb = max(len(b) for b in breaks)
-        pad = path.length + 1.0                      # past every query: never counted, never read
+        pad = float(s_top.max()) + 1.0               # past every (clipped) query: never counted, never read
         self.breaks = np.full((n_craft, 2 * nb), pad)
         for k, b in enumerate(breaks):
             self.breaks[k, :2 * len(b)] = np.repeat(b, 2)
@@ -164,7 +164,6 @@ class References:
         self.u_r = np.empty_like(self.nodes)
         x_in = np.clip(self.nodes, 0.0, path.length)
         self.kappa = np.where(left, path.curvature(x_in, side="left"), path.curvature(x_in))
-        ratio_l = ratio_r = None
         for k in range(n_craft):
             sk, dk, xk = sk_all[k], self.d_of_sigma[k, start:], self.nodes[k]
             knots = self._knots(sig, sk, sigma_knots)
@@ -172,8 +171,7 @@ class References:
             s_kn = np.interp(knots, sig, sk)
             if self.cfg.speed == "rigid":
                 # the slot's speed jumps at V_c's switch points: both sides are samples there
-                kap = path.curvature(sig)
-                ratio_r = slot_speed_ratio(kap, *self.offsets[k])
+                ratio_r = slot_speed_ratio(path.curvature(sig), *self.offsets[k])
                 ratio_l = slot_speed_ratio(path.curvature(sig[at_switch], side="left"), *self.offsets[k])
                 xp = np.insert(sk, at_switch, sk[at_switch])
                 fp = np.insert(u_c * ratio_r, at_switch, u_c[at_switch] * ratio_l)
@@ -186,7 +184,8 @@ class References:
         self.d_ref = self.d_exact if self.cfg.offset == "exact" else self.d_approx
 
     def _row_shift(self, rows: np.ndarray) -> np.ndarray:
-        """Offset that puts each craft's breaks in its own band of one sorted array."""
+        """Offset that puts each craft's breaks in its own band of one sorted array (every
+        node and pad lies below 2 L + 2, L the path's length)."""
         return rows * 4.0 * (self.path.length + 2.0)
 
     def _knots(self, sig, sk, sigma_knots) -> np.ndarray:
