@@ -16,7 +16,8 @@
 #   cold-start retry and the heading bound; before them ipopt completed it by a
 #   hair). Measured with ipopt and sqp, factor_min 0.7: sqp off; 0.8: nominal,
 #   disturbance and line start all complete (nominal 0.025 m, disturbance
-#   0.148 m), at the price of a slower line start (1.10 m to 5 cm, 0.75 m at 0.5).
+#   0.148 m), at the price of a slower line start (0.74 m to 5 cm at d872795, where
+#   the reference tables' kinks became nodes; 1.10 m before, 0.75 m at 0.5).
 defaults:
   - default
   - _self_
