@@ -146,20 +146,21 @@ def check_bench(bench: dict) -> dict:
     return out
 
 
-def translate(container: dict) -> tuple[RunConfig, dict]:
+def translate(container: dict, check: bool = True) -> tuple[RunConfig, dict]:
     """Resolved bench config (plain dict) -> (hoverform RunConfig, bench keys).
 
     Raises ConfigError (one line, naming the field) for anything invalid,
-    including a solver plug-in that is unknown or not installed here. Solver
-    options are the plug-in's business: checked when the run builds the solver.
+    including a solver plug-in that is unknown or not installed here, or one of
+    its options. ``check=False`` skips ``hoverform.validate`` (the job: its run
+    validates once, and the sweep validated every job before launch).
     """
     run, bench = split_config(container)
     bench = check_bench(bench)
     cfg = from_dict(run)
     from hoverform import validate
 
-    if bench["task"] == "run":
-        validate(cfg)    # path, formation, references, gains, solver plug-in; options checked at build
+    if check and bench["task"] == "run":
+        validate(cfg)    # path, formation, references, gains, solver plug-in and its options
     return cfg, bench
 
 
@@ -420,7 +421,7 @@ def job(cfg: DictConfig) -> dict:
     started_at = datetime.now(timezone.utc).isoformat(timespec="seconds")
     container = OmegaConf.to_container(cfg, resolve=True)
     try:
-        run_cfg, bench = translate(container)
+        run_cfg, bench = translate(container, check=False)    # the run validates (once)
         rid, bad = run_id(run_cfg, bench), None
     except Exception as exc:  # noqa: BLE001 - validated before launch; recorded if it happens anyway
         run_cfg, bad = RunConfig(), exc

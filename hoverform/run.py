@@ -1,5 +1,8 @@
 """One closed-loop run: ``run(RunConfig) -> RunResult`` = validate -> build -> ClosedLoop.run().
 
+``validate`` returns what it checked and built (``Checked``); ``build`` and ``run`` take it, so
+nothing is built twice.
+
 scenario -> Dubins path + runways -> formation -> reference tables
 controller = OCP (spatial or time) + solver plug-in, built once
 every Ts (hoverform.loop): measure -> events -> update -> control -> record
@@ -33,26 +36,42 @@ MAX_PATH_LENGTH = 2000.0  # m: a longer path is taken for a typo (its reference 
 
 
 @dataclass
-class Setup:
-    """Everything built once before the loop."""
+class Checked:
+    """A validated run (:func:`validate`): the config and what its checks built, no NLP yet."""
 
     cfg: RunConfig
     path: Path
     formation: Formation
     refs: reference.References
-    offsets: np.ndarray          # (n + 1, 2), V_c first
     gains: updater.Gains
-    controller: SpatialMPC | TemporalMPC
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """(n + 1, 2) slot offsets, V_c first (m, formation frame)."""
+        return self.refs.offsets
+
+
+@dataclass
+class Setup(Checked):
+    """Everything built once before the loop: the checked run and its controller."""
+
+    controller: SpatialMPC | TemporalMPC | None = None
 
 
 def plan_path(cfg: RunConfig) -> tuple[Path, float, Formation]:
-    """The modified Dubins path (extended by a margin for the horizon) and the formation."""
+    """The modified Dubins path (extended by a margin for the horizon), the Dubins
+    length (m) and the formation."""
+    return _plan(cfg)[:3]
+
+
+def _plan(cfg: RunConfig):
+    """plan_path's results and the scenario fitted to the formation."""
     form = scenarios.formation(cfg.formation)
     sc = scenarios.fit(cfg.scenario, form) if cfg.scenario.fit_formation else cfg.scenario
     dub = shortest_path(sc.start, sc.goal, sc.radius)
     margin = cfg.mpc.horizon + form.extent_ahead + 0.5
     path = Path.from_dubins(dub, sc.lead_in, sc.lead_out).extended(margin)
-    return path, dub.length, form
+    return path, dub.length, form, sc
 
 
 def check_feasible(cfg: RunConfig, refs: reference.References) -> None:
@@ -84,17 +103,17 @@ def check_length(cfg: RunConfig, sc, path: Path, dub_len: float) -> None:
                       f"{MAX_PATH_LENGTH:g} m (hoverform.run.MAX_PATH_LENGTH)")
 
 
-def validate(cfg: RunConfig) -> tuple[Path, Formation, reference.References, updater.Gains]:
-    """Every check that needs no NLP: path, formation, references, gains, solver name.
+def validate(cfg: RunConfig) -> Checked:
+    """Every check that needs no NLP: path, formation, references, gains, solver and its
+    options. What it built is returned, for :func:`build` (and :func:`run`) to use.
 
     Raises ConfigError (one line naming the field) on the first bad value; cheap
     enough to run for every job of a sweep before any job starts.
     """
     if not isinstance(cfg, RunConfig):
         raise ConfigError("config", type(cfg).__name__, "run() takes a hoverform.RunConfig")
-    path, dub_len, form = plan_path(cfg)
+    path, dub_len, form, sc = _plan(cfg)
     mpc = cfg.mpc
-    sc = scenarios.fit(cfg.scenario, form) if cfg.scenario.fit_formation else cfg.scenario
     check_length(cfg, sc, path, dub_len)
     try:
         refs = reference.build(path, form, cfg.reference, lead_in=sc.lead_in, dubins_length=dub_len,
@@ -117,12 +136,13 @@ def validate(cfg: RunConfig) -> tuple[Path, Formation, reference.References, upd
     families, why = UNSUPPORTED.get(cfg.vehicle.name, ((), ""))
     if mpc.nodes in families:
         warnings.warn(f"vehicle {cfg.vehicle.name} is unsupported with mpc.nodes={mpc.nodes}: {why}", stacklevel=2)
-    return path, form, refs, updater.gains(cfg.velocity_updater, form.k2_signs())
+    return Checked(cfg, path, form, refs, updater.gains(cfg.velocity_updater, form.k2_signs()))
 
 
-def build(cfg: RunConfig) -> Setup:
-    """Validate, then build the OCP and the solver (once)."""
-    path, form, refs, g = validate(cfg)
+def build(run: RunConfig | Checked) -> Setup:
+    """The OCP and the solver, built once, for a config (validated first) or a validated run."""
+    ck = run if isinstance(run, Checked) else validate(run)
+    cfg, path, form, refs = ck.cfg, ck.path, ck.formation, ck.refs
     mpc = cfg.mpc
     n = form.n + 1
     coll = collocation(mpc.nodes, mpc.n_points)
@@ -135,7 +155,7 @@ def build(cfg: RunConfig) -> Setup:
         T = mpc.time_horizon or mpc.horizon / cfg.reference.u_ref
         ocp = ocp_temporal.build(n, cfg.vehicle, coll, mpc, T)
         ctrl = TemporalMPC(ocp, solver, refs, mpc, cfg.vehicle, cfg.solver.max_failures)
-    return Setup(cfg, path, form, refs, refs.offsets, g, ctrl)
+    return Setup(cfg, path, form, refs, ck.gains, ctrl)
 
 
 def nlp_sizes(cfg: RunConfig) -> dict:
@@ -173,13 +193,15 @@ def initial_state(su: Setup) -> np.ndarray:
     return x
 
 
-def run(cfg: RunConfig, observer: Observer | None = None, seed: int | None = 0) -> RunResult:
+def run(cfg: RunConfig | Checked, observer: Observer | None = None, seed: int | None = 0) -> RunResult:
     """Run one closed loop to the end of the path (or OFF, or failure): hoverform.loop.
 
+    ``cfg``: a config, or what :func:`validate` returned for it (not validated again).
     ``seed`` seeds the plant's measurement noise (``plant.position_noise``).
     The controller sees measured positions; every figure uses the true state.
     """
     su = build(cfg)
+    cfg = su.cfg
     plant = Plant(cfg.plant.vehicle(cfg.vehicle), initial_state(su), cfg.plant.substeps,
                   cfg.plant.position_noise, seed)
     return ClosedLoop(su, plant, observer).run()

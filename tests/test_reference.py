@@ -13,7 +13,7 @@ R = 2.0
 
 @pytest.fixture(scope="module")
 def refs():
-    return validate(RunConfig())[2]
+    return validate(RunConfig()).refs
 
 
 def test_smoothstep_is_c1_through_knots():
@@ -90,7 +90,7 @@ def test_thesis_switch_points():
 
 def test_fit_formation_widens_the_path_for_a_large_grid():
     cfg = RunConfig(scenario=scenarios.scaling(), formation=FormationConfig(kind="grid", size=64, spacing=0.6))
-    path, form, refs, _ = validate(cfg)
+    refs = validate(cfg).refs
     assert np.max(np.abs(refs.d_exact * refs.kappa)) < 0.5
     with pytest.raises(Exception, match="formation"):
         validate(RunConfig(formation=FormationConfig(kind="grid", size=64, spacing=0.6)))
@@ -122,7 +122,7 @@ def test_coarse_tables_are_exact_to_second_order_at_every_kink(coarse):
     the table's nodes include it, so a 5 cm table stays within its second-order error
     there (measured 0.16-0.30 mm, as far from the kinks); interpolating across the kink
     cut its corner instead (measured 0.5-2.1 mm)."""
-    path, refs = coarse[0], coarse[2]
+    path, refs = coarse.path, coarse.refs
     assert refs.grid == pytest.approx(0.05)
     for sw in path.switch_points[1:-1]:
         if not refs.sigma[0] < sw < refs.profile.s_end:
@@ -138,7 +138,7 @@ def test_reference_speed_jumps_exactly_where_the_slot_kinks(coarse):
     """u_r just before and just after a member's kink: V_c's speed times the slot's
     speed ratio for V_c's curvature before and after its switch (no smearing over a cell)."""
     from hoverform.reference import slot_speed_ratio
-    path, refs = coarse[0], coarse[2]
+    path, refs = coarse.path, coarse.refs
     for sw in path.switch_points[1:-1]:
         if not refs.profile.s_cruise < sw < refs.profile.s_brake:
             continue
@@ -152,7 +152,7 @@ def test_reference_speed_jumps_exactly_where_the_slot_kinks(coarse):
 
 
 def test_curvature_table_switches_at_the_members_own_switch_points(coarse):
-    path, refs = coarse[0], coarse[2]
+    path, refs = coarse.path, coarse.refs
     for sw in path.switch_points[1:-1]:
         for k in range(len(refs.offsets)):
             if not refs.s_lo[k] + 0.1 < sw < refs.s_lo[k] + refs.grid * (refs.M - 1) - 0.1:
