@@ -398,7 +398,7 @@ def check_faults(tmp: Path, tally: Tally, quick: bool) -> list[tuple[list[str], 
     """Sweeps with the fault solver; returns the (overrides, sweep dir) of each."""
     steps = 25 if quick else 60
     seeds = "0,1" if quick else "0,1,2,3,4"
-    base = ["solver=fault", "solver.options.inner=ipopt", "solver.options.inner_options={}",
+    base = ["solver=fault", "solver.options.inner=ipopt", "solver.options.inner_options=null",
             f"max_steps={steps}"]
     sweeps = [
         (base + ["solver.options.rate=0.1", f"solver.options.seed={seeds}", "solver.options.mode=fail,nan",

@@ -38,7 +38,7 @@ def test_default_config_is_hoverforms_defaults():
     s, r = cfg.solver, ref.solver
     assert (s.name, s.max_iter, s.tol, s.max_failures) == (r.name, r.max_iter, r.tol, r.max_failures)
     # conf spells out the (empty) raw IPOPT options; the plug-in sees the same thing
-    assert Ipopt(s).options() == Ipopt(r).options()
+    assert Ipopt(s).nlpsol_options() == Ipopt(r).nlpsol_options()
     assert bench == {"task": "run", "viewer": False, "redo": False, "retry_failed": False, "reuse": "current",
                      "log_rerun": True, "seed": 0, "study": None, "experiment": None, "rep": None}
 

@@ -10,7 +10,7 @@ from hoverform.collocation import collocation
 from hoverform.config import MpcConfig, RunConfig, SolverConfig
 from hoverform.ocp import spatial as osp
 from hoverform.ocp import temporal as otp
-from hoverform.solvers import make
+from hoverform.solvers import REGISTRY, make
 from hoverform.vehicle import VehicleParams
 
 VP = VehicleParams()
@@ -61,12 +61,45 @@ def test_every_qp_back_end_is_an_option_of_the_one_iteration(qp, converged):
     assert np.abs(r.x - ref.x).max() < 1e-3
 
 
-def test_an_unknown_qp_back_end_is_a_one_line_config_error(converged):
+def test_an_unknown_qp_back_end_is_a_one_line_config_error_before_any_build():
     from hoverform.errors import ConfigError
 
-    s = make(SolverConfig(name="rti_daqp", options={"qp": "gurobi"}))
-    with pytest.raises(ConfigError, match=r"solver.options.qp.*gurobi.*known: daqp, conic"):
-        s.build(converged[0].nlp)
+    with pytest.raises(ConfigError, match=r"solver.options.qp.*gurobi.*known: daqp, conic") as e:
+        make(SolverConfig(name="rti_daqp", options={"qp": "gurobi"}))
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("name", sorted(REGISTRY))
+def test_a_misspelled_option_of_every_plug_in_is_a_config_error_naming_it(name):
+    """Each plug-in declares its options (a dataclass); a key it does not declare is refused
+    when the plug-in is made (hoverform.validate makes it: before any run), not ignored."""
+    from hoverform.errors import ConfigError
+
+    try:
+        make(SolverConfig(name=name))
+    except ConfigError:
+        pytest.skip(f"{name} is not installed here")
+    with pytest.raises(ConfigError, match=r"solver.options.init_itr.*unknown option of the .* solver") as e:
+        make(SolverConfig(name=name, options={"init_itr": 5}))
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("options, field", [
+    ({"init_iter": 0}, "init_iter"), ({"codegen": "yes"}, "codegen"), ({"daqp": 3}, "daqp"),
+    ({"conic": "gurobi"}, "conic"), ({"threads": 1.5}, "threads")])
+def test_a_bad_rti_option_value_is_a_config_error_naming_it(options, field):
+    from hoverform.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=rf"solver.options.{field}"):
+        make(SolverConfig(name="rti_daqp", options=options))
+
+
+def test_sqp_options_are_checked_when_made():
+    from hoverform.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"solver.options.hessian.*bfgs"):
+        make(SolverConfig(name="sqp", options={"hessian": "bfgs"}))
+    assert make(SolverConfig(name="sqp", options={"qpsol": "qrqp"})).options.hessian == "gauss-newton"
 
 
 def test_rti_step_from_the_solution_stays_there(converged):

@@ -266,7 +266,7 @@ def test_a_sigkilled_job_leaves_no_corrupt_record_an_unfinished_recording_and_re
 @pytest.fixture(scope="module")
 def small_sweep(tmp_path_factory):
     sweep = tmp_path_factory.mktemp("faults") / "small"
-    overrides = ["solver=fault", "solver.options.inner=ipopt", "solver.options.inner_options={}",
+    overrides = ["solver=fault", "solver.options.inner=ipopt", "solver.options.inner_options=null",
                  "solver.options.fail_at=[2]", "mpc.n_points=3,4", "max_steps=6"]
     tally = faults.Tally()
     faults._sweep(overrides, sweep, tally, sweep.parent / "log.txt")

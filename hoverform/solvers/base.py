@@ -2,19 +2,22 @@
 
 A plug-in is one file defining a subclass of :class:`Solver`; it knows the
 :class:`NLP` (CasADi symbols and bounds), never a scenario. Register it in
-``hoverform.solvers.REGISTRY``.
+``hoverform.solvers.REGISTRY``. Its parameters (``solver.options``) are an
+:class:`Options` dataclass it declares: checked when the plug-in is made (so
+before any run), and a key it does not declare is a ConfigError.
 """
 
 from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import casadi as ca
 import numpy as np
 
 from ..config import SolverConfig
+from ..errors import ConfigError
 
 
 FEAS_TOL = 1e-6
@@ -89,13 +92,39 @@ class SolveResult:
         return bool(np.all(np.isfinite(self.x)) and np.isfinite(self.f))
 
 
+def check_mapping(name: str, value) -> dict:
+    """An option that is passed on to a solver as it is (a mapping of its own options)."""
+    if not isinstance(value, dict):
+        raise ConfigError(name, value, "must be a mapping of that solver's own options")
+    return dict(value)
+
+
+@dataclass(frozen=True)
+class Options:
+    """A plug-in's ``solver.options``: a subclass declares each one as a field with its
+    default, and checks its values in ``__post_init__`` (ConfigError naming the key)."""
+
+    @classmethod
+    def parse(cls, given: dict, plugin: str) -> "Options":
+        """The options of ``given``; a key that is not a field is a one-line ConfigError."""
+        names = [f.name for f in fields(cls)]
+        for key, value in given.items():
+            if key not in names:
+                raise ConfigError(f"solver.options.{key}", value, f"unknown option of the {plugin} solver "
+                                  f"(known: {', '.join(names) or 'none'})")
+        return cls(**given)
+
+
 class Solver(ABC):
-    """Build once (:meth:`build`), then :meth:`solve` per step."""
+    """Build once (:meth:`build`), then :meth:`solve` per step. ``options``: the plug-in's
+    :class:`Options` (the class attribute ``Options`` declares them)."""
 
     name = "base"
+    Options = Options
 
     def __init__(self, cfg: SolverConfig):
         self.cfg = cfg
+        self.options = self.Options.parse(cfg.options, cfg.name)
         self.nlp: NLP | None = None
 
     @abstractmethod
@@ -123,12 +152,12 @@ class CasadiNlpsol(Solver):
     plugin = ""
     acceptable: tuple = ()
 
-    def options(self) -> dict:  # pragma: no cover - overridden
+    def nlpsol_options(self) -> dict:  # pragma: no cover - overridden
         return {}
 
     def build(self, nlp: NLP) -> None:
         self.nlp = nlp
-        opts = self.options()
+        opts = self.nlpsol_options()
         self.fn = ca.nlpsol(f"{self.name}_nlp", self.plugin, nlp.problem(), opts)
         self.g_fn = ca.Function("g", [nlp.x, nlp.p], [nlp.g])
 

@@ -50,16 +50,15 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..config import SolverConfig, check_choice, check_int, check_real
 from ..errors import ConfigError
-from .base import NLP, SolveResult, Solver
+from .base import NLP, Options, SolveResult, Solver
 
 MODES = ("fail", "nan", "slow", "slowdown")
-OPTIONS = ("inner", "inner_options", "fail_at", "rate", "seed", "mode", "factor")
 SLOW_FACTOR = 1.5   # mode slow: a call lasts this many time caps
 SLOWDOWN_FACTOR = 1.5   # mode slowdown: the default factor on the inner solve time
 
@@ -80,36 +79,46 @@ def _fail_at(value) -> tuple[int, ...]:
     return tuple(sorted({check_int("solver.options.fail_at", k, lo=0) for k in value}))
 
 
+@dataclass(frozen=True)
+class FaultOptions(Options):
+    inner: str = "sqp"                  # the wrapped plug-in
+    inner_options: dict = field(default_factory=dict)   # its solver.options
+    fail_at: tuple = ()                 # steps that always get a fault
+    rate: float | None = None           # None: 1 for mode slowdown, else 0
+    seed: int = 0
+    mode: str = "fail"
+    factor: float | None = None         # mode slowdown (None: SLOWDOWN_FACTOR)
+
+    def __post_init__(self):
+        if not isinstance(self.inner, str) or not self.inner:
+            raise ConfigError("solver.options.inner", self.inner, "must be a solver name")
+        inner_options = self.inner_options or {}
+        if not isinstance(inner_options, dict):
+            raise ConfigError("solver.options.inner_options", inner_options, "must be a mapping")
+        mode = self.mode
+        if isinstance(mode, float) and math.isnan(mode):    # YAML and Hydra read a bare nan as a float
+            mode = "nan"
+        mode = check_choice("solver.options.mode", mode, MODES)
+        rate = (1.0 if mode == "slowdown" else 0.0) if self.rate is None else self.rate
+        factor = SLOWDOWN_FACTOR if self.factor is None else self.factor
+        for key, value in (("inner_options", inner_options), ("fail_at", _fail_at(self.fail_at or ())),
+                           ("seed", check_int("solver.options.seed", self.seed, lo=0)), ("mode", mode),
+                           ("rate", check_real("solver.options.rate", rate, lo=0.0, hi=1.0)),
+                           ("factor", check_real("solver.options.factor", factor, lo=1.0))):
+            object.__setattr__(self, key, value)
+
+
 class Fault(Solver):
     """Wraps the plug-in ``options.inner`` and injects faults on chosen or random steps."""
 
     name = "fault"
+    Options = FaultOptions
 
     def __init__(self, cfg: SolverConfig):
         super().__init__(cfg)
-        opts = dict(cfg.options)
-        for key in opts:
-            if key not in OPTIONS:
-                raise ConfigError(f"solver.options.{key}", opts[key],
-                                  f"unknown option of the fault solver (known: {', '.join(OPTIONS)})")
-        inner = opts.get("inner", "sqp")
-        if not isinstance(inner, str) or not inner:
-            raise ConfigError("solver.options.inner", inner, "must be a solver name")
-        inner_options = opts.get("inner_options") or {}
-        if not isinstance(inner_options, dict):
-            raise ConfigError("solver.options.inner_options", inner_options, "must be a mapping")
-        self.fail_at = _fail_at(opts.get("fail_at") or ())
-        self.seed = check_int("solver.options.seed", opts.get("seed", 0), lo=0)
-        mode = opts.get("mode", "fail")
-        if isinstance(mode, float) and math.isnan(mode):    # YAML and Hydra read a bare nan as a float
-            mode = "nan"
-        self.mode = check_choice("solver.options.mode", mode, MODES)
-        rate = opts.get("rate")
-        if rate is None:
-            rate = 1.0 if self.mode == "slowdown" else 0.0
-        self.rate = check_real("solver.options.rate", rate, lo=0.0, hi=1.0)
-        factor = opts.get("factor")
-        self.factor = check_real("solver.options.factor", SLOWDOWN_FACTOR if factor is None else factor, lo=1.0)
+        o = self.options
+        self.fail_at, self.seed, self.mode, self.rate, self.factor = o.fail_at, o.seed, o.mode, o.rate, o.factor
+        inner, inner_options = o.inner, o.inner_options
         if self.mode == "slow" and cfg.time_cap is None:
             raise ConfigError("solver.time_cap", None, "solver.options.mode=slow needs a time cap to run past")
         from . import make      # late: this module is itself loaded through make

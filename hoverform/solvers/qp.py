@@ -9,7 +9,8 @@ the box on dz first, then the linearised constraints (rows ``eq`` are
 equalities). A back end says whether it wants ``J`` dense per block
 (``dense``: an (n, ng, nz) array) or as each block's nonzeros in CasADi's
 order ((n, nnz)), and whether it solves block by block (``per_block``) or
-wants the whole NLP as one sparse QP. It keeps its own warm start.
+wants the whole NLP as one sparse QP. It keeps its own warm start, and reads
+its own keys of the iteration's options (hoverform.solvers.rti.RtiOptions).
 
 :data:`QP_OPTIONS` is the one table of CasADi ``conic`` plug-in options, shared
 by the ``conic`` back end and the ``sqp`` plug-in's QPs.
@@ -66,8 +67,8 @@ class QpBackend(ABC):
     per_block = True     # False: the whole NLP as one sparse QP
     inf = 1e20           # what stands for an infinite bound
 
-    def __init__(self, options: dict):
-        self.options = options
+    def __init__(self, options):
+        self.options = options       # RtiOptions
 
     @abstractmethod
     def setup(self, H: ca.DM, J: ca.Sparsity, eq: np.ndarray, n: int) -> None:
@@ -98,7 +99,7 @@ class Daqp(QpBackend):
         nz = self.H.shape[0]
         self.sense = np.r_[np.zeros(nz), np.where(eq, 5, 0)].astype(np.int32)
         self.lam = [None] * n
-        self.settings = dict(self.options.get("daqp", {}))
+        self.settings = dict(self.options.daqp)
 
     def solve(self, q, J, bl, bu):
         bl, bu = self.clip(bl), self.clip(bu)
@@ -128,12 +129,8 @@ class Conic(QpBackend):
     name, dense = "conic", False
 
     def setup(self, H, J, eq, n):
-        plugin = self.options.get("conic", "daqp")
-        if plugin not in QP_OPTIONS or not ca.has_conic(plugin):
-            raise ConfigError("solver.options.conic", plugin, "QP solver not available here; try one of "
-                              + ", ".join(q for q in QP_OPTIONS if ca.has_conic(q)))
-        qp = ca.conic("rti_qp", plugin, {"h": H.sparsity(), "a": J},
-                      {**QP_OPTIONS[plugin], **self.options.get("qp_options", {})})
+        plugin = self.options.conic     # checked by RtiOptions
+        qp = ca.conic("rti_qp", plugin, {"h": H.sparsity(), "a": J}, {**QP_OPTIONS[plugin], **self.options.qp_options})
         nz, ng = J.size2(), J.size1()
         A = ca.MX.sym("a", J)
         q, lbx, ubx = (ca.MX.sym(k, nz) for k in ("q", "lbx", "ubx"))
@@ -144,7 +141,7 @@ class Conic(QpBackend):
                                   ca.fmax(sol["x"] - ubx, 0)))
         one = ca.Function("rti_qp_block", [q, A, lbx, ubx, lba, uba, lam_x, lam_a],
                           [sol["x"], sol["lam_x"], sol["lam_a"], viol])
-        threads = int(self.options.get("threads", 1))
+        threads = self.options.threads
         self.qp = one.map(n, "thread", threads) if threads > 1 else one.map(n)
         self.J_sp = ca.horzcat(*[J] * n) if n > 1 else J
         self.nz, self.lam_x, self.lam_a = nz, np.zeros((nz, n)), np.zeros((ng, n))
@@ -182,7 +179,7 @@ class Osqp(QpBackend):
         A.data[self.slot] = 1.0
         settings = {"verbose": False, "eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 20000,
                     "polish": False, "warm_starting": True, "adaptive_rho": True}
-        settings.update(self.options.get("osqp", {}))
+        settings.update(self.options.osqp)
         self.qp = osqp.OSQP()
         self.qp.setup(sp.triu(to_csc(H), format="csc"), np.zeros(nx), A, -np.ones(A.shape[0]),
                       np.ones(A.shape[0]), **settings)
@@ -205,7 +202,7 @@ class Qpsolvers(QpBackend):
     def setup(self, H, J, eq, n):
         import qpsolvers
 
-        self.backend = self.options.get("qpsolvers", "clarabel")
+        self.backend = self.options.qpsolvers
         if self.backend not in qpsolvers.available_solvers:
             raise ConfigError("solver.options.qpsolvers", self.backend,
                               f"not installed; qpsolvers has {', '.join(qpsolvers.available_solvers)}")
@@ -225,7 +222,7 @@ class Qpsolvers(QpBackend):
         G = sp.vstack([Ji[fin_hi], -Ji[fin_lo]], format="csc")
         prob = qpsolvers.Problem(self.H, q[0], G, np.r_[ui[fin_hi], -li[fin_lo]], M[self.eq].tocsc(),
                                  lg[self.eq], lo[:nz], hi[:nz])
-        sol = qpsolvers.solve_problem(prob, solver=self.backend, **self.options.get("qp_options", {}))
+        sol = qpsolvers.solve_problem(prob, solver=self.backend, **self.options.qp_options)
         ok = bool(sol.found) and sol.x is not None and bool(np.all(np.isfinite(sol.x)))
         extras = sol.extras if isinstance(sol.extras, dict) else {}
         dz = np.asarray(sol.x)[None, :] if ok else np.full_like(q, np.nan)
@@ -254,7 +251,7 @@ class Cvxpy(QpBackend):
         obj = 0.5 * cp.sum_squares(L @ self.dz) + self.q @ self.dz
         self.prob = cp.Problem(cp.Minimize(obj), [self.dz >= self.lo[:nx], self.dz <= self.hi[:nx],
                                                   Jdz >= self.lo[nx:], Jdz <= self.hi[nx:]])
-        self.backend = self.options.get("cvxpy", "CLARABEL")
+        self.backend = self.options.cvxpy
 
     def solve(self, q, J, bl, bu):
         self.q.value, self.Jnz.value = q[0], J[0]
@@ -270,9 +267,3 @@ class Cvxpy(QpBackend):
 
 
 BACKENDS = {b.name: b for b in (Daqp, Conic, Osqp, Qpsolvers, Cvxpy)}
-
-
-def backend(name: str, options: dict) -> QpBackend:
-    if name not in BACKENDS:
-        raise ConfigError("solver.options.qp", name, f"unknown QP back end; known: {', '.join(BACKENDS)}")
-    return BACKENDS[name](options)

@@ -14,27 +14,58 @@ is the plan; its cost is the QP model's, exact for this quadratic cost. The
 first call iterates (``init_iter`` QPs from the cold guess: a plain SQP) so that
 the iteration starts on a solution; every later call takes one QP.
 
-Options: ``qp`` (the back end, :data:`hoverform.solvers.qp.BACKENDS`; each
-plug-in below has its default), ``codegen`` (compile the linearisation to C,
-cached; default true), ``init_iter``, ``blocks`` (false: the whole NLP as one
-QP), and the back end's own (see hoverform.solvers.qp).
+Options: :class:`RtiOptions` (the back end ``qp`` and the back ends' own keys).
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
 from .. import codegen
+from ..config import check_bool, check_int, check_name
 from ..errors import ConfigError
-from .base import NLP, SolveResult, Solver
-from .qp import backend
+from .base import NLP, Options, SolveResult, Solver, check_mapping
+from .qp import BACKENDS, QP_OPTIONS
 
 REGULARISATION = 1e-8   # on H's diagonal: the cost sees the inputs only through their rates
 STEP_TOL = 1e-9         # max |dz| of a first plan that has converged
 MAX_DENSE = 600         # variables of one dense block at most
+
+
+@dataclass(frozen=True)
+class RtiOptions(Options):
+    """The iteration's options, then each QP back end's own (read by that back end only)."""
+
+    qp: str | None = None         # the QP back end (hoverform.solvers.qp.BACKENDS); None: the plug-in's
+    codegen: bool = True          # compile the linearisation to C (cached; falls back without a compiler)
+    init_iter: int = 30           # QPs of the first (untimed) plan, from the cold guess
+    blocks: bool = True           # false: the whole NLP as one QP
+    daqp: dict = field(default_factory=dict)         # daqp: DAQP settings, e.g. primal_tol
+    conic: str = "daqp"           # conic: the CasADi conic plug-in
+    qp_options: dict = field(default_factory=dict)   # conic, qpsolvers: that QP solver's own options
+    threads: int = 1              # conic: > 1 maps the blocks' QPs over that many threads
+    osqp: dict = field(default_factory=dict)         # osqp: OSQP settings
+    qpsolvers: str = "clarabel"   # qpsolvers: its solver by name
+    cvxpy: str = "CLARABEL"       # cvxpy: its solver by name
+
+    def __post_init__(self):
+        if self.qp is not None and self.qp not in BACKENDS:
+            raise ConfigError("solver.options.qp", self.qp, f"unknown QP back end; known: {', '.join(BACKENDS)}")
+        check_bool("solver.options.codegen", self.codegen)
+        check_int("solver.options.init_iter", self.init_iter, lo=1)
+        check_bool("solver.options.blocks", self.blocks)
+        check_int("solver.options.threads", self.threads, lo=1)
+        for key in ("daqp", "qp_options", "osqp"):
+            check_mapping(f"solver.options.{key}", getattr(self, key))
+        for key in ("qpsolvers", "cvxpy"):
+            check_name(f"solver.options.{key}", getattr(self, key))
+        if self.conic not in QP_OPTIONS or not ca.has_conic(self.conic):
+            raise ConfigError("solver.options.conic", self.conic, "QP solver not available here; try one of "
+                              + ", ".join(q for q in QP_OPTIONS if ca.has_conic(q)))
 
 
 class RealTimeIteration(Solver):
@@ -43,12 +74,13 @@ class RealTimeIteration(Solver):
     name = "rti_daqp"
     qp_default = "daqp"
     one_qp = True
+    Options = RtiOptions
 
     def build(self, nlp: NLP) -> None:
         self.nlp = nlp
-        o = self.cfg.options
-        self.qp = backend(o.get("qp", self.qp_default), o)
-        b = nlp.blocks if (self.qp.per_block and o.get("blocks", True)) else None
+        o = self.options
+        self.qp = BACKENDS[o.qp or self.qp_default](o)
+        b = nlp.blocks if (self.qp.per_block and o.blocks) else None
         if b is not None:
             z, p = ca.SX.sym("z", len(b.lbz)), ca.SX.sym("p", b.fn.size1_in(1))
             f, g = b.fn(z, p)
@@ -69,7 +101,7 @@ class RealTimeIteration(Solver):
         self.H = H.full() if self.nz <= MAX_DENSE else None      # for the plan's cost
         self.H_sparse = None if self.H is not None else H
         lin_n = lin.map(n) if n > 1 else lin
-        self.clin = codegen.cfunction(lin_n) if o.get("codegen", True) else None
+        self.clin = codegen.cfunction(lin_n) if o.codegen else None
         self.lin = lin_n
         self.lo, self.hi = np.r_[lbz, lbg], np.r_[ubz, ubg]
         self.qp.setup(H, self.J_sp, np.asarray(lbg) == np.asarray(ubg), n)
@@ -98,7 +130,7 @@ class RealTimeIteration(Solver):
         t0 = time.perf_counter()
         X = np.asarray(x0, float).reshape(self.n, self.nz).copy()
         P = np.asarray(p, float).reshape(self.n, self.np_)
-        n_iter = 1 if self.started else int(self.cfg.options.get("init_iter", 30))
+        n_iter = 1 if self.started else self.options.init_iter
         cost, iters, limit, res = float("nan"), 0, n_iter > 1, None
         for _ in range(n_iter):
             g, J, grad, f = self.linearise(X, P)

@@ -11,10 +11,12 @@ here (qrqp default; osqp, proxqp, daqp, qpoases, highs).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import casadi as ca
 
 from ..errors import ConfigError
-from .base import NLP, CasadiNlpsol
+from .base import NLP, CasadiNlpsol, Options, check_mapping
 from .qp import QP_OPTIONS
 
 HESSIANS = ("gauss-newton", "exact")
@@ -31,21 +33,33 @@ def gauss_newton_hessian(nlp: NLP) -> ca.Function:
                        ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
 
+@dataclass(frozen=True)
+class SqpOptions(Options):
+    qpsol: str = "qrqp"                                   # the CasADi conic plug-in of the QPs
+    hessian: str = "gauss-newton"                         # or exact
+    qpsol_options: dict = field(default_factory=dict)     # the QP plug-in's own, over QP_OPTIONS
+    sqpmethod: dict = field(default_factory=dict)         # sqpmethod's own, over ours
+
+    def __post_init__(self):
+        if self.qpsol not in QP_OPTIONS or not ca.has_conic(self.qpsol):
+            raise ConfigError("solver.options.qpsol", self.qpsol, "QP solver not available here; try one of "
+                              + ", ".join(q for q in QP_OPTIONS if ca.has_conic(q)))
+        if self.hessian not in HESSIANS:
+            raise ConfigError("solver.options.hessian", self.hessian, f"must be one of {', '.join(HESSIANS)}")
+        check_mapping("solver.options.qpsol_options", self.qpsol_options)
+        check_mapping("solver.options.sqpmethod", self.sqpmethod)
+
+
 class Sqp(CasadiNlpsol):
     name, plugin = "sqp", "sqpmethod"
     acceptable = ("Search_Direction_Becomes_Too_Small", "Maximum_Iterations_Exceeded")
+    Options = SqpOptions
 
-    def options(self) -> dict:
-        qp = self.cfg.options.get("qpsol", "qrqp")
-        if qp not in QP_OPTIONS or not ca.has_conic(qp):
-            raise ConfigError("solver.options.qpsol", qp,
-                              "QP solver not available here; try one of "
-                              + ", ".join(q for q in QP_OPTIONS if ca.has_conic(q)))
-        hess = self.cfg.options.get("hessian", "gauss-newton")
-        if hess not in HESSIANS:
-            raise ConfigError("solver.options.hessian", hess, f"must be one of {', '.join(HESSIANS)}")
+    def nlpsol_options(self) -> dict:
+        o = self.options
+        qp, hess = o.qpsol, o.hessian
         qp_opts = dict(QP_OPTIONS[qp])
-        qp_opts.update(self.cfg.options.get("qpsol_options", {}))
+        qp_opts.update(o.qpsol_options)
         opts = {"qpsol": qp, "qpsol_options": qp_opts, "max_iter": self.cfg.max_iter,
                 "tol_pr": self.cfg.tol, "tol_du": self.cfg.tol, "print_header": False,
                 "print_iteration": False, "print_time": False, "print_status": False,
@@ -54,5 +68,5 @@ class Sqp(CasadiNlpsol):
             opts["hess_lag"] = gauss_newton_hessian(self.nlp)
         else:
             opts.update(hessian_approximation="exact", convexify_strategy="regularize", convexify_margin=1e-7)
-        opts.update(self.cfg.options.get("sqpmethod", {}))
+        opts.update(o.sqpmethod)
         return opts
