@@ -564,7 +564,7 @@ def _validate(hydra, master: DictConfig, jobs: list[Job], launch: list[list[str]
 
 
 @dataclass
-class Sweep:
+class PlannedSweep:
     """A planned and validated sweep, ready to launch."""
 
     master: DictConfig                 # the composed MULTIRUN config
@@ -576,7 +576,7 @@ class Sweep:
 
 
 def prepare(hydra, overrides: list[str], config_name: str = CONFIG_NAME,
-            with_log_configuration: bool = False) -> Sweep:
+            with_log_configuration: bool = False) -> PlannedSweep:
     """Compose, plan and validate the sweep of ``overrides`` (BadConfig if anything is wrong).
     Nothing is written."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -607,7 +607,7 @@ def prepare(hydra, overrides: list[str], config_name: str = CONFIG_NAME,
         if not any(k in text for k in keys if not k.startswith("hydra")):    # e.g. Hydra's "Got int" for mpc=3
             text += f" (overrides: {' '.join(o for o in overrides if not o.startswith('hydra.'))})"
         raise BadConfig(text) from None
-    return Sweep(master, jobs, launch, ids, sweep_dir, parallel)
+    return PlannedSweep(master, jobs, launch, ids, sweep_dir, parallel)
 
 
 @contextmanager

@@ -42,6 +42,7 @@ import socket
 import subprocess
 import tempfile
 import warnings
+from dataclasses import dataclass
 from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
@@ -380,25 +381,54 @@ def code_stale(df: pd.DataFrame) -> pd.Series:
     return (codes != reference).astype(bool)
 
 
-def collect(sweep_dir) -> pd.DataFrame:
-    """One row per valid ``<sweep_dir>/*/result.json``, sorted by job folder.
+@dataclass
+class SweepRecords:
+    """What one sweep dir holds (:func:`read_sweep`): its valid records, each with
+    ``job_dir`` set to its folder's name, sorted by it; the warnings of the files
+    skipped (truncated, foreign, invalid); and ``orphans``, the job folders with a
+    config or a result but no valid record."""
 
-    Invalid, truncated or foreign files are skipped with a warning. An empty
-    sweep gives an empty frame with the required columns. Column ``code_stale``:
-    see :func:`code_stale`.
-    """
-    rows = []
-    for path in sorted(Path(sweep_dir).glob(f"*/{RESULT_FILE}")):
-        record = read_result(path)
-        if record is not None:
-            rows.append(record)
-    if not rows:
-        return pd.DataFrame(columns=list(REQUIRED_KEYS))
-    df = pd.DataFrame(rows)
-    df["code_stale"] = code_stale(df)
-    first = [k for k in REQUIRED_KEYS if k in df.columns]
-    return df[first + sorted(c for c in df.columns if c not in REQUIRED_KEYS)].sort_values(
-        "job_dir", kind="stable").reset_index(drop=True)
+    path: Path
+    records: list
+    warnings: list
+    orphans: list
+
+    def frame(self) -> pd.DataFrame:
+        """One row per record, the required columns first; column ``code_stale``:
+        see :func:`code_stale`. No record: an empty frame with the required columns."""
+        if not self.records:
+            return pd.DataFrame(columns=list(REQUIRED_KEYS))
+        df = pd.DataFrame(self.records)
+        df["code_stale"] = code_stale(df)
+        first = [k for k in REQUIRED_KEYS if k in df.columns]
+        return df[first + sorted(c for c in df.columns if c not in REQUIRED_KEYS)].reset_index(drop=True)
+
+
+def read_sweep(sweep_dir) -> SweepRecords:
+    """The one reader of a sweep dir's ``*/result.json`` (a missing dir holds nothing);
+    every file goes through :func:`read_result`, its warnings kept, not raised."""
+    path = Path(sweep_dir)
+    recs = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for file in sorted(path.glob(f"*/{RESULT_FILE}")):
+            record = read_result(file)
+            if record is not None:
+                record["job_dir"] = file.parent.name
+                recs.append(record)
+    seen = {r["job_dir"] for r in recs}
+    orphans = sorted(p.name for p in path.iterdir() if p.is_dir() and p.name not in seen
+                     and ((p / CONFIG_FILE).exists() or (p / RESULT_FILE).exists())) if path.is_dir() else []
+    return SweepRecords(path, recs, [" ".join(str(w.message).split()) for w in caught], orphans)
+
+
+def collect(sweep_dir) -> pd.DataFrame:
+    """One row per valid ``<sweep_dir>/*/result.json``, sorted by job folder
+    (:func:`read_sweep`); each skipped file is warned about."""
+    sweep = read_sweep(sweep_dir)
+    for message in sweep.warnings:
+        warnings.warn(message, stacklevel=2)
+    return sweep.frame()
 
 
 def write_summary(sweep_dir) -> pd.DataFrame:

@@ -95,7 +95,6 @@ import json
 import math
 import re
 import sys
-import warnings
 from collections import Counter
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -223,17 +222,10 @@ class Figure:
         return SPEC[self.figure]
 
 
-@dataclass
-class Sweep:
-    """The valid records of a sweep dir and what was skipped reading it.
-
-    Each record carries ``job_dir`` (its folder) and ``job`` (the tracked job it
-    belongs to: the folder without ``_rep-<r>``, named after its solver id)."""
-
-    path: Path
-    records: list           # [dict], sorted by job_dir
-    warnings: list          # [str]
-    orphans: list           # job folders without a valid result.json
+class Sweep(records.SweepRecords):
+    """A sweep as the tracker reads it (:func:`load_sweep`): records.read_sweep's
+    records, each also carrying ``job`` (the tracked job it belongs to: the folder
+    without ``_rep-<r>``, named after its solver id)."""
 
     @property
     def groups(self) -> dict:
@@ -311,31 +303,16 @@ def _name_jobs(sweep_dir: Path, recs: list) -> list[str]:
 
 
 def load_sweep(path) -> Sweep:
-    """The records of ``path`` (TrackError if it is not a dir or holds no valid record).
-
-    Each ``*/result.json`` is read with :func:`bench.records.read_result`: a truncated,
-    foreign or invalid file is skipped with a warning (kept in :attr:`Sweep.warnings`)
-    and its job counts as missing."""
+    """The records of ``path`` (TrackError if it is not a dir or holds no valid record),
+    read by :func:`bench.records.read_sweep`: a truncated, foreign or invalid file is
+    skipped with a warning (kept in :attr:`Sweep.warnings`) and its job counts as missing."""
     path = Path(path)
     if not path.is_dir():
         raise TrackError(f"sweep dir not found: {path}")
-    recs = []
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        for file in sorted(path.glob(f"*/{records.RESULT_FILE}")):
-            record = records.read_result(file)
-            if record is not None:
-                record["job_dir"] = file.parent.name
-                recs.append(record)
-    msgs = [" ".join(str(w.message).split()) for w in caught]
-    seen = {r["job_dir"] for r in recs}
-    orphans = sorted(p.name for p in path.iterdir()
-                     if p.is_dir() and p.name not in seen
-                     and ((p / records.CONFIG_FILE).exists() or (p / records.RESULT_FILE).exists()))
-    if not recs:
-        raise TrackError(f"no valid result record in {path}" + (f" ({msgs[0]})" if msgs else ""))
-    msgs += _name_jobs(path, recs)
-    return Sweep(path, recs, msgs, orphans)
+    sw = records.read_sweep(path)
+    if not sw.records:
+        raise TrackError(f"no valid result record in {path}" + (f" ({sw.warnings[0]})" if sw.warnings else ""))
+    return Sweep(path, sw.records, sw.warnings + _name_jobs(path, sw.records), sw.orphans)
 
 
 def _number(v) -> float | None:

@@ -279,7 +279,7 @@ def _rows(d: StepData, stalled: np.ndarray, t_step: float) -> dict:
 
 
 def _result(su, rows, events, status, error, info, wall) -> RunResult:
-    cols = list(STEP_COLUMNS) + ["stalled"]
+    cols = list(STEP_COLUMNS)
     steps = (pd.DataFrame({c: np.concatenate([r[c] for r in rows]) for c in cols}) if rows
              else pd.DataFrame({c: [] for c in cols}))
     cfg = su.cfg

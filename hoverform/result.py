@@ -25,11 +25,12 @@ STEP_COLUMNS = (
     "s", "d", "e_psi", "x", "y", "psi", "u", "v", "r", "tau1", "tau2",
     "d_ref", "u_r", "u_rf", "lat_err", "ekc", "formation_err",
     "solve_time", "iterations", "solver_ok", "solver_result", "objective",
-    "t_params", "t_solve", "t_extract", "t_step", "mode", "plan",
+    "t_params", "t_solve", "t_extract", "t_step", "mode", "plan", "stalled",
 )
 #: ``solver_result``: converged | unconverged (stopped at its iteration or time limit;
 #: its point is used when feasible) | failed | rescued (an RTI step whose QP failed,
-#: solved as a full NLP) | none (no solve: braking after OFF)
+#: solved as a full NLP) | none (no solve: braking after OFF). ``stalled``: the craft was
+#: lifted to the minimum progress speed (spatial).
 
 
 @dataclass

@@ -21,7 +21,7 @@ STOPPED_MPS = 0.01   # |u|, |v| below this at the last step: the craft has stopp
 
 @dataclass
 class Ctx:
-    sweep: load.Sweep
+    sweep: load.Records
     out: Path
 
     @property

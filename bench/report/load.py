@@ -2,7 +2,7 @@
 
 Records come through :mod:`bench.records` (the result contract); files that
 break it (truncated, foreign, older schema) are skipped with a warning, which
-is kept in :attr:`Sweep.warnings` for the report and re-issued as a
+is kept in :attr:`Records.warnings` for the report and re-issued as a
 :class:`ReportWarning`. Nothing here imports the controller.
 """
 
@@ -18,7 +18,8 @@ import pyarrow.parquet as pq
 
 from bench import records as rec
 
-#: the columns of steps.parquet the report reads (those present are read)
+#: the columns of steps.parquet the report reads (those present are read): hoverform.result.STEP_COLUMNS
+#: but r, plan and the timing split (not imported: the report never loads the controller)
 STEP_READ = ("step", "t", "craft", "virtual", "s", "d", "e_psi", "x", "y", "psi", "u", "v",
              "tau1", "tau2", "d_ref", "u_r", "u_rf", "lat_err", "ekc", "formation_err",
              "solve_time", "iterations", "solver_ok", "solver_result", "objective", "mode", "stalled")
@@ -33,8 +34,9 @@ class NoRecords(ValueError):
 
 
 @dataclass
-class Sweep:
-    """The valid records of one or more sweep dirs and what was skipped.
+class Records:
+    """The valid records of one or more sweep dirs (each read by
+    :func:`bench.records.read_sweep`) and what was skipped.
 
     ``records``: one row per record, plus ``_job`` (the job folder, a Path) and
     ``_sweep`` (its sweep dir).
@@ -45,22 +47,21 @@ class Sweep:
     warnings: list[str] = field(default_factory=list)
 
 
-def _warn(sweep: Sweep, message: str) -> None:
+def _warn(sweep: Records, message: str) -> None:
     sweep.warnings.append(message)
     warnings.warn(message, ReportWarning, stacklevel=3)
 
 
-def load(dirs) -> Sweep:
+def load(dirs) -> Records:
     """Collect the records of every sweep dir in ``dirs`` (each must exist)."""
     dirs = [Path(d) for d in dirs]
-    sweep = Sweep(dirs, pd.DataFrame())
+    sweep = Records(dirs, pd.DataFrame())
     frames = []
     for d in dirs:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            df = rec.collect(d)
-        for w in caught:
-            _warn(sweep, str(w.message))
+        one = rec.read_sweep(d)
+        for message in one.warnings:
+            _warn(sweep, message)
+        df = one.frame()
         if len(df):
             df = df.copy()
             df["_sweep"] = d
@@ -71,7 +72,7 @@ def load(dirs) -> Sweep:
     return sweep
 
 
-def steps(sweep: Sweep, job: Path) -> pd.DataFrame | None:
+def steps(sweep: Records, job: Path) -> pd.DataFrame | None:
     """The readable columns of ``job``'s steps.parquet, or None (warned once) when
     the file is missing, truncated or foreign."""
     try:
