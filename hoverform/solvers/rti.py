@@ -95,7 +95,8 @@ class RealTimeIteration(Solver):
         self.n, self.nz, self.np_, self.ng = n, z.numel(), p.numel(), g.numel()
         J = ca.jacobian(g, z)
         self.J_sp = J.sparsity()
-        lin = ca.Function("rti_lin", [z, p], [g, ca.densify(J) if self.qp.dense else J, ca.gradient(f, z), f])
+        # dense: J' in CasADi's column-major order is J row-major, each block's (ng, nz) C-contiguous
+        lin = ca.Function("rti_lin", [z, p], [g, ca.densify(J).T if self.qp.dense else J, ca.gradient(f, z), f])
         H = ca.Function("H", [z, p], [ca.hessian(f, z)[0]])(np.zeros(self.nz), np.zeros(self.np_))
         H = H + REGULARISATION * ca.DM.eye(self.nz)
         self.H = H.full() if self.nz <= MAX_DENSE else None      # for the plan's cost
@@ -114,7 +115,7 @@ class RealTimeIteration(Solver):
             g, J, grad, f = self.clin(X, P)     # C-order (n, nz) = CasADi's column-major (nz, n)
         else:
             g, J, grad, f = (np.asarray(o.nonzeros()) for o in self.lin(X.T, P.T))
-        J = J.reshape(n, nz, ng).transpose(0, 2, 1) if self.qp.dense else J.reshape(n, -1)
+        J = J.reshape(n, ng, nz) if self.qp.dense else J.reshape(n, -1)
         return g.reshape(n, ng), J, grad.reshape(n, nz), np.asarray(f).reshape(n)
 
     def model_cost(self, f, grad, dz) -> float:
