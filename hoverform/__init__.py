@@ -6,10 +6,10 @@ collocation, ocp, solvers, updater, plant, scenarios, metrics, run).
 """
 
 from .config import RunConfig, from_dict, to_dict
-from .errors import ConfigError, HoverformError, PathDomainError
+from .errors import ArgumentError, ConfigError, HoverformError, PathDomainError
 
 from .run import nlp_sizes, run, validate  # noqa: E402  (binds the function over the submodule name)
 
 __all__ = ["run", "validate", "nlp_sizes", "RunConfig", "from_dict", "to_dict", "ConfigError", "HoverformError",
-           "PathDomainError"]
+           "ArgumentError", "PathDomainError"]
 __version__ = "0.1.0"

@@ -33,7 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConfigError
+from .checks import check_choice, check_int, check_real
+from .errors import ArgumentError
 
 FAMILIES = ("lgl", "cgl", "lgr", "lg", "radau")
 #: families whose node 0 (tau = -1) only carries the initial state: never a collocation point
@@ -49,12 +50,7 @@ def _readonly(a) -> np.ndarray:
 
 
 def _check_horizon(H) -> float:
-    if isinstance(H, bool) or not isinstance(H, (int, float, np.integer, np.floating)):
-        raise ConfigError("mpc.horizon", H, "must be a real number")
-    H = float(H)
-    if not math.isfinite(H) or H <= 0.0:
-        raise ConfigError("mpc.horizon", H, "must be finite and > 0 (metres of path)")
-    return H
+    return check_real("H", H, positive=True)
 
 
 def barycentric_weights(x: np.ndarray) -> np.ndarray:
@@ -190,9 +186,9 @@ class Collocation:
         tau, w, D = (_readonly(a) for a in (self.tau, self.weights, self.D))
         n = tau.shape[0] if tau.ndim == 1 else -1
         if n < MIN_POINTS or w.shape != (n,) or D.shape != (n, n):
-            raise ConfigError("mpc.n_points", tau.shape, "tau (N,), weights (N,) and D (N, N) need N >= 2")
+            raise ArgumentError("tau", tau.shape, "tau (N,), weights (N,) and D (N, N) need N >= 2")
         if not (np.all(np.isfinite(tau)) and np.all(np.diff(tau) > 0)):
-            raise ConfigError("mpc.nodes", self.family, "tau must be finite and strictly ascending")
+            raise ArgumentError("tau", self.family, "must be finite and strictly ascending")
         object.__setattr__(self, "tau", tau)
         object.__setattr__(self, "weights", w)
         object.__setattr__(self, "D", D)
@@ -239,9 +235,9 @@ class Collocation:
         """
         t = np.atleast_1d(np.asarray(tau_new, dtype=float))
         if t.ndim != 1:
-            raise ConfigError("tau_new", t.shape, "must be a scalar or a 1-D array of points")
+            raise ArgumentError("tau_new", t.shape, "must be a scalar or a 1-D array of points")
         if not np.all(np.isfinite(t)):
-            raise ConfigError("tau_new", tau_new, "must be finite")
+            raise ArgumentError("tau_new", tau_new, "must be finite")
         lam = barycentric_weights(self.tau)
         diff = t[:, None] - self.tau[None, :]
         B = np.empty((t.shape[0], self.n))
@@ -261,15 +257,9 @@ def _build(family: str, n: int) -> Collocation:
 
 def collocation(family: str = "lgl", n: int = 5) -> Collocation:
     """The cached ``Collocation`` of ``family`` ("lgl", "cgl", "lgr") with n nodes, 2 <= n <= 40."""
-    if not isinstance(family, str) or family not in FAMILIES:
-        raise ConfigError("mpc.nodes", family, f"must be one of {', '.join(FAMILIES)}")
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
-        if isinstance(n, (float, np.floating)) and float(n).is_integer():
-            n = int(n)
-        else:
-            raise ConfigError("mpc.n_points", n, "must be an integer")
-    n = int(n)
+    check_choice("family", family, FAMILIES)
     lo = 3 if family == "radau" else MIN_POINTS
+    n = check_int("n", n)
     if not lo <= n <= MAX_POINTS:
-        raise ConfigError("mpc.n_points", n, f"must be in [{lo}, {MAX_POINTS}] for mpc.nodes={family}")
+        raise ArgumentError("n", n, f"must be in [{lo}, {MAX_POINTS}] for family {family}")
     return _build(family, n)

@@ -10,78 +10,33 @@ from __future__ import annotations
 
 import math
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass, replace
+from functools import partial
 
 import numpy as np
 
+from . import checks
+from .collocation import FAMILIES as NODE_FAMILIES
+from .collocation import MAX_POINTS
 from .errors import ConfigError
+from .formation import KINDS as FORMATION_KINDS
 from .vehicle import VehicleParams
 
-NODE_FAMILIES = ("lgl", "cgl", "lgr", "lg", "radau")
 OFFSETS = ("exact", "approximated")
 SPEEDS = ("rigid", "thesis")
 FORMULATIONS = ("spatial", "time")
 DECOMPOSITIONS = ("central", "per_vehicle")
 INPUT_SCALES = ("si", "actuator")
-FORMATION_KINDS = ("triangle", "line", "wedge", "grid", "column")
 INITIAL = ("formation", "line")
 DIRECTIONS = ("back", "forward", "left", "right")
 UPDATER_ERRORS = ("ekc", "along_track")
-MAX_POINTS = 40
 
 
-def check_real(name: str, value, *, positive=False, nonneg=False, lo=None, hi=None) -> float:
-    """Return ``value`` as float or raise ConfigError naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(name, value, "must be a real number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ConfigError(name, value, "must be finite")
-    if positive and v <= 0:
-        raise ConfigError(name, value, "must be > 0")
-    if nonneg and v < 0:
-        raise ConfigError(name, value, "must be >= 0")
-    if lo is not None and v < lo:
-        raise ConfigError(name, value, f"must be >= {lo}")
-    if hi is not None and v > hi:
-        raise ConfigError(name, value, f"must be <= {hi}")
-    return v
-
-
-def check_int(name: str, value, *, lo=None, hi=None) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise ConfigError(name, value, "must be an integer")
-    if lo is not None and value < lo:
-        raise ConfigError(name, value, f"must be >= {lo}")
-    if hi is not None and value > hi:
-        raise ConfigError(name, value, f"must be <= {hi}")
-    return value
-
-
-def check_choice(name: str, value, choices) -> str:
-    if value not in choices:
-        raise ConfigError(name, value, f"must be one of {', '.join(map(str, choices))}")
-    return value
-
-
-def check_name(name: str, value) -> str:
-    if not isinstance(value, str) or not value:
-        raise ConfigError(name, value, "must be a non-empty string")
-    return value
-
-
-def check_bool(name: str, value) -> bool:
-    if not isinstance(value, bool):
-        raise ConfigError(name, value, "must be true or false")
-    return value
-
-
-def check_pose(name: str, value) -> tuple[float, float, float]:
-    if not isinstance(value, (list, tuple)) or len(value) != 3:
-        raise ConfigError(name, value, "must be a pose (x, y, heading)")
-    return tuple(check_real(f"{name}[{i}]", v, lo=-1e9, hi=1e9) for i, v in enumerate(value))
+check_real = partial(checks.check_real, error=ConfigError)
+check_int = partial(checks.check_int, error=ConfigError)
+check_choice = partial(checks.check_choice, error=ConfigError)
+check_name = partial(checks.check_name, error=ConfigError)
+check_bool = partial(checks.check_bool, error=ConfigError)
+check_pose = partial(checks.check_pose, error=ConfigError)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConfigError
+from .checks import check_pose, check_real
+from .errors import ArgumentError
 
 TWO_PI = 2.0 * math.pi
 WORDS = ("LSL", "RSR", "LSR", "RSL", "LRL", "RLR")
@@ -39,13 +40,13 @@ class Segment:
 
     def __post_init__(self):
         if self.kind not in ("L", "S", "R"):
-            raise ConfigError("segment.kind", self.kind, "must be 'L', 'S' or 'R'")
+            raise ArgumentError("kind", self.kind, "must be 'L', 'S' or 'R'")
         if not (math.isfinite(self.length) and self.length >= 0.0):
-            raise ConfigError("segment.length", self.length, "must be finite and >= 0")
+            raise ArgumentError("length", self.length, "must be finite and >= 0")
         k = self.curvature
         sign_ok = {"L": k > 0.0, "S": k == 0.0, "R": k < 0.0}[self.kind]
         if not (math.isfinite(k) and sign_ok):
-            raise ConfigError("segment.curvature", k, f"does not fit kind {self.kind!r}")
+            raise ArgumentError("curvature", k, f"does not fit kind {self.kind!r}")
 
 
 def wrap_angle(a):
@@ -113,27 +114,6 @@ class DubinsPath:
         if s_arr.ndim == 0:
             return float(x), float(y), float(h)
         return x, y, h
-
-
-def _check_pose(field: str, pose) -> tuple[float, float, float]:
-    why = "must be 3 finite numbers (x, y, heading)"
-    if isinstance(pose, (str, bytes)) or not hasattr(pose, "__len__") or len(pose) != 3:
-        raise ConfigError(field, pose, why)
-    if any(isinstance(v, bool) or not isinstance(v, (int, float, np.number)) for v in pose):
-        raise ConfigError(field, pose, why)
-    values = tuple(float(v) for v in pose)
-    if not all(math.isfinite(v) for v in values):
-        raise ConfigError(field, pose, why)
-    return values
-
-
-def _check_radius(radius) -> float:
-    if isinstance(radius, bool) or not isinstance(radius, (int, float, np.floating, np.integer)):
-        raise ConfigError("scenario.radius", radius, "must be a real number")
-    r = float(radius)
-    if not (math.isfinite(r) and r > 0.0):
-        raise ConfigError("scenario.radius", radius, "must be finite and > 0")
-    return r
 
 
 # Each word: (alpha, beta, d, sin/cos of alpha and beta) -> (t, p, q) in radii or None.
@@ -204,13 +184,12 @@ def _segments(word: str, tpq, radius: float) -> tuple[Segment, ...]:
 
 
 def _check_inputs(start, goal, radius):
-    r = _check_radius(radius)
-    q0 = _check_pose("scenario.start", start)
-    q1 = _check_pose("scenario.goal", goal)
+    r = check_real("radius", radius, positive=True)
+    q0, q1 = check_pose("start", start), check_pose("goal", goal)
     gap = math.hypot(q1[0] - q0[0], q1[1] - q0[1])
     turn = abs(float(wrap_angle(q1[2] - q0[2])))
     if gap <= SAME_POSE_TOL and min(turn, TWO_PI - turn) <= SAME_POSE_TOL:
-        raise ConfigError("scenario.goal", goal, "equals scenario.start: no path to plan")
+        raise ArgumentError("goal", goal, "equals start: no path to plan")
     return q0, q1, r
 
 

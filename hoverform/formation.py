@@ -23,7 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConfigError
+from .checks import check_int, check_real
+from .errors import ArgumentError
 
 KINDS = ("triangle", "line", "wedge", "grid", "column")
 MIN_SEPARATION = 1e-6  # m: two members closer than this are "at the same offset"
@@ -84,26 +85,26 @@ class Formation:
         try:
             r = np.array(self.offsets, dtype=float)
         except (TypeError, ValueError):
-            raise ConfigError("formation.offsets", self.offsets, "must be an (n, 2) array of real numbers") from None
+            raise ArgumentError("offsets", self.offsets, "must be an (n, 2) array of real numbers") from None
         if r.ndim != 2 or r.shape[1] != 2:
-            raise ConfigError("formation.offsets", r.shape, "must have shape (n, 2): (a ahead, b left) per member")
+            raise ArgumentError("offsets", r.shape, "must have shape (n, 2): (a ahead, b left) per member")
         if r.shape[0] < 1:
-            raise ConfigError("formation.offsets", r.shape, "needs at least 1 member")
+            raise ArgumentError("offsets", r.shape, "needs at least 1 member")
         if not np.all(np.isfinite(r)):
             k = int(np.flatnonzero(~np.all(np.isfinite(r), axis=1))[0])
-            raise ConfigError("formation.offsets", tuple(r[k].tolist()), f"member {k + 1}'s offset must be finite")
+            raise ArgumentError("offsets", tuple(r[k].tolist()), f"member {k + 1}'s offset must be finite")
         pair = _close_pair(r, MIN_SEPARATION)
         if pair is not None:
             i, j = pair
-            raise ConfigError("formation.offsets", tuple(r[j].tolist()), f"members {i + 1} and {j + 1} are within {MIN_SEPARATION} m of each other")
+            raise ArgumentError("offsets", tuple(r[j].tolist()), f"members {i + 1} and {j + 1} are within {MIN_SEPARATION} m of each other")
         r.flags.writeable = False
         object.__setattr__(self, "offsets", r)
         n = r.shape[0]
         names = tuple(self.names) if self.names else tuple(f"V{k + 1}" for k in range(n))
         if len(names) != n:
-            raise ConfigError("formation.names", self.names, f"needs {n} names, one per member")
+            raise ArgumentError("names", self.names, f"needs {n} names, one per member")
         if not all(isinstance(s, str) and s for s in names) or len(set(names)) != n:
-            raise ConfigError("formation.names", self.names, "names must be distinct non-empty strings")
+            raise ArgumentError("names", self.names, "names must be distinct non-empty strings")
         object.__setattr__(self, "names", names)
 
     def __eq__(self, other):
@@ -171,7 +172,7 @@ class Formation:
         """Inertial-frame offsets Rot(psi) r_k (m), shape (n, 2), for V_c heading psi (rad)."""
         psi = float(psi)
         if not math.isfinite(psi):
-            raise ConfigError("psi", psi, "heading must be finite")
+            raise ArgumentError("psi", psi, "heading must be finite")
         return rotate(self.offsets, psi)
 
 
@@ -192,24 +193,11 @@ def slots(p_c: np.ndarray, psi_c, offsets: np.ndarray) -> np.ndarray:
 
 
 def _check_size(n) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
-        if isinstance(n, (float, np.floating)) and float(n).is_integer():
-            n = int(n)
-        else:
-            raise ConfigError("formation.size", n, "must be an integer")
-    n = int(n)
-    if n < 1:
-        raise ConfigError("formation.size", n, "must be >= 1")
-    return n
+    return check_int("size", n, lo=1)
 
 
 def _check_spacing(spacing) -> float:
-    if isinstance(spacing, bool) or not isinstance(spacing, (int, float, np.integer, np.floating)):
-        raise ConfigError("formation.spacing", spacing, "must be a real number")
-    v = float(spacing)
-    if not math.isfinite(v) or v <= 0.0:
-        raise ConfigError("formation.spacing", spacing, "must be finite and > 0 (m)")
-    return v
+    return check_real("spacing", spacing, positive=True)
 
 
 def _clear_origin(p: np.ndarray, spacing: float, direction: tuple[float, float]) -> np.ndarray:
@@ -222,7 +210,7 @@ def _clear_origin(p: np.ndarray, spacing: float, direction: tuple[float, float])
 def triangle(side: float = 0.6) -> Formation:
     """Thesis equilateral triangle (side in m) with V_c at its centroid:
     V1 ahead, V2 behind-left, V3 behind-right."""
-    side = _check_spacing(side)
+    side = check_real("side", side, positive=True)
     s3 = math.sqrt(3.0)
     return Formation(np.array([[side / s3, 0.0], [-side / (2 * s3), side / 2], [-side / (2 * s3), -side / 2]]))
 
@@ -280,10 +268,10 @@ def make(kind: str, size: int, spacing: float) -> Formation:
     """Formation of ``kind`` in ("triangle", "line", "wedge", "grid", "column") with
     ``size`` members ``spacing`` m apart (the triangle: 3 members, side = spacing)."""
     if not isinstance(kind, str) or kind not in KINDS:
-        raise ConfigError("formation.kind", kind, f"must be one of {', '.join(KINDS)}")
+        raise ArgumentError("kind", kind, f"must be one of {', '.join(KINDS)}")
     size, spacing = _check_size(size), _check_spacing(spacing)
     if kind == "triangle":
         if size != 3:
-            raise ConfigError("formation.size", size, "the triangle has 3 members; use line, wedge, grid or column")
+            raise ArgumentError("size", size, "the triangle has 3 members; use line, wedge, grid or column")
         return triangle(spacing)
     return {"line": line, "column": column, "wedge": wedge, "grid": grid}[kind](size, spacing)

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dubins import DubinsPath, Segment, advance
-from .errors import ConfigError, PathDomainError
+from .checks import check_pose, check_real
+from .errors import ArgumentError, PathDomainError
 
 TOL = 1e-9
 """Relative tolerance of the projection (times max(1, path length), in m)."""
@@ -51,40 +52,19 @@ class Projection:
         return self.status == OK
 
 
-def _check_pose(pose) -> tuple[float, float, float]:
-    why = "must be 3 finite numbers (x, y, heading)"
-    try:
-        values = np.asarray(pose, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError("path.start_pose", pose, why) from None
-    if values.shape != (3,) or not np.all(np.isfinite(values)):
-        raise ConfigError("path.start_pose", pose, why)
-    return tuple(float(v) for v in values)
-
-
-def _check_length(field: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(field, value, "must be a real number") from None
-    if isinstance(value, bool) or not (math.isfinite(v) and v >= 0.0):
-        raise ConfigError(field, value, "must be finite and >= 0")
-    return v
-
-
 def _tidy(segments) -> tuple[Segment, ...]:
     """Drop zero-length segments and merge neighbours of equal curvature."""
     tidy: list[Segment] = []
     for seg in segments:
         if not isinstance(seg, Segment):
-            raise ConfigError("path.segments", seg, "must be a Segment")
+            raise ArgumentError("segments", seg, "must be a Segment")
         if seg.length == 0.0:
             continue
         if tidy and tidy[-1].curvature == seg.curvature:
             seg = Segment(seg.kind, tidy.pop().length + seg.length, seg.curvature)
         tidy.append(seg)
     if not tidy:
-        raise ConfigError("path.segments", tuple(segments), "need at least one segment of positive length")
+        raise ArgumentError("segments", tuple(segments), "need at least one segment of positive length")
     return tuple(tidy)
 
 
@@ -94,7 +74,7 @@ class Path:
     equal curvature merged."""
 
     def __init__(self, start_pose, segments):
-        self.start_pose = _check_pose(start_pose)
+        self.start_pose = check_pose("start_pose", start_pose)
         self.segments = _tidy(segments)
         self._kappa = np.array([seg.curvature for seg in self.segments])
         self._lengths = np.array([seg.length for seg in self.segments])
@@ -111,8 +91,8 @@ class Path:
     def from_dubins(cls, dubins: DubinsPath, lead_in: float, lead_out: float) -> "Path":
         """The modified path (spec 3.2): ``lead_in`` m of straight ending at the
         Dubins start, the Dubins segments, ``lead_out`` m of straight after the goal."""
-        lead_in = _check_length("scenario.lead_in", lead_in)
-        lead_out = _check_length("scenario.lead_out", lead_out)
+        lead_in = check_real("lead_in", lead_in, nonneg=True)
+        lead_out = check_real("lead_out", lead_out, nonneg=True)
         x, y, psi = dubins.start
         start = (x - lead_in * math.cos(psi), y - lead_in * math.sin(psi), psi)
         segments = (Segment("S", lead_in, 0.0), *dubins.segments, Segment("S", lead_out, 0.0))
@@ -175,7 +155,7 @@ class Path:
 
     def extended(self, extra: float) -> "Path":
         """A new path with ``extra`` m of straight appended after the end."""
-        extra = _check_length("path.extra", extra)
+        extra = check_real("extra", extra, nonneg=True)
         return Path(self.start_pose, (*self.segments, Segment("S", extra, 0.0)))
 
     # --- projection -----------------------------------------------------

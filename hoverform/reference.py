@@ -33,7 +33,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .config import ReferenceConfig
-from .errors import ConfigError
+from .errors import ArgumentError
 from .formation import Formation, rotate
 from .path import OK, Path
 
@@ -122,7 +122,7 @@ class References:
         bad = ~self.valid[:, start:].all(axis=1)
         if bad.any():
             k = int(np.argmax(bad))
-            raise ConfigError("formation.offsets", tuple(float(v) for v in offsets[k]),
+            raise ArgumentError("offsets", tuple(float(v) for v in offsets[k]),
                               f"member {k}'s reference leaves the path's domain "
                               f"(too far from the path for its curvature, or past its ends)")
         self._tabulate(sigma_knots, start)
@@ -343,7 +343,7 @@ def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: fl
     """
     s_start = formation.extent_behind + 0.02
     if s_start >= lead_in:
-        raise ConfigError("scenario.lead_in", lead_in,
+        raise ArgumentError("lead_in", lead_in,
                           f"must exceed the formation's extent behind V_c ({formation.extent_behind:.3g} m)")
     s_end = lead_in + dubins_length + lead_out
     k_max = float(np.abs(path.curvature(np.linspace(0.0, path.length, 4001))).max())

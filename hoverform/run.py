@@ -19,7 +19,7 @@ from . import reference, scenarios, updater
 from .collocation import collocation
 from .config import RunConfig
 from .dubins import shortest_path
-from .errors import ConfigError
+from .errors import ArgumentError, ConfigError
 from .formation import Formation
 from .loop import ClosedLoop
 from .mpc import SpatialMPC, TemporalMPC
@@ -68,9 +68,12 @@ def _plan(cfg: RunConfig):
     """plan_path's results and the scenario fitted to the formation."""
     form = scenarios.formation(cfg.formation)
     sc = scenarios.fit(cfg.scenario, form) if cfg.scenario.fit_formation else cfg.scenario
-    dub = shortest_path(sc.start, sc.goal, sc.radius)
-    margin = cfg.mpc.horizon + form.extent_ahead + 0.5
-    path = Path.from_dubins(dub, sc.lead_in, sc.lead_out).extended(margin)
+    try:
+        dub = shortest_path(sc.start, sc.goal, sc.radius)
+        margin = cfg.mpc.horizon + form.extent_ahead + 0.5
+        path = Path.from_dubins(dub, sc.lead_in, sc.lead_out).extended(margin)
+    except ArgumentError as exc:     # start, goal, radius, lead_in, lead_out: the scenario's
+        raise ConfigError(f"scenario.{exc.field}", getattr(sc, exc.field, exc.value), exc.why) from None
     return path, dub.length, form, sc
 
 
@@ -103,6 +106,15 @@ def check_length(cfg: RunConfig, sc, path: Path, dub_len: float) -> None:
                       f"{MAX_PATH_LENGTH:g} m (hoverform.run.MAX_PATH_LENGTH)")
 
 
+def _collocation(mpc):
+    """The OCP's collocation (its family and node count: mpc.nodes, mpc.n_points)."""
+    try:
+        return collocation(mpc.nodes, mpc.n_points)
+    except ArgumentError as exc:
+        field = {"family": "nodes", "n": "n_points"}.get(exc.field, exc.field)
+        raise ConfigError(f"mpc.{field}", getattr(mpc, field, exc.value), exc.why) from None
+
+
 def validate(cfg: RunConfig) -> Checked:
     """Every check that needs no NLP: path, formation, references, gains, solver and its
     options. What it built is returned, for :func:`build` (and :func:`run`) to use.
@@ -118,10 +130,10 @@ def validate(cfg: RunConfig) -> Checked:
     try:
         refs = reference.build(path, form, cfg.reference, lead_in=sc.lead_in, dubins_length=dub_len,
                                lead_out=sc.lead_out, drag_per_m=cfg.vehicle.du / cfg.vehicle.m)
-    except ConfigError as exc:      # a craft's reference leaves the path's domain: name the config field
-        if exc.field != "formation.offsets":
-            raise
-        raise ConfigError("formation.spacing", cfg.formation.spacing,
+    except ArgumentError as exc:    # name the config field
+        if exc.field != "offsets":    # lead_in: shorter than the formation's extent behind V_c
+            raise ConfigError(f"scenario.{exc.field}", exc.value, exc.why) from None
+        raise ConfigError("formation.spacing", cfg.formation.spacing,       # a reference leaves the domain
                           f"{exc.why}; widen scenario.radius or shrink the formation") from None
     check_feasible(cfg, refs)
     for key, evs in (("impulses", sc.impulses), ("failures", sc.failures)):
@@ -131,7 +143,7 @@ def validate(cfg: RunConfig) -> Checked:
     if mpc.formulation == "time" and mpc.decomposition != "central":
         raise ConfigError("mpc.decomposition", mpc.decomposition,
                           "the time-domain baseline couples craft through its formation term: central only")
-    collocation(mpc.nodes, mpc.n_points)
+    _collocation(mpc)
     make_solver(cfg.solver)
     families, why = UNSUPPORTED.get(cfg.vehicle.name, ((), ""))
     if mpc.nodes in families:
@@ -145,7 +157,7 @@ def build(run: RunConfig | Checked) -> Setup:
     cfg, path, form, refs = ck.cfg, ck.path, ck.formation, ck.refs
     mpc = cfg.mpc
     n = form.n + 1
-    coll = collocation(mpc.nodes, mpc.n_points)
+    coll = _collocation(mpc)
     solver = make_solver(cfg.solver)
     if mpc.formulation == "spatial":
         n_ocp = 1 if mpc.decomposition == "per_vehicle" else n
@@ -162,7 +174,7 @@ def nlp_sizes(cfg: RunConfig) -> dict:
     """Sizes of the NLP a run would solve, without running it (Table 3-1 study)."""
     path, dub_len, form = plan_path(cfg)
     n, mpc = form.n + 1, cfg.mpc
-    coll = collocation(mpc.nodes, mpc.n_points)
+    coll = _collocation(mpc)
     if mpc.formulation == "spatial":
         nlp = ocp_spatial.build(n, cfg.vehicle, coll, mpc).nlp
     else:

@@ -12,7 +12,7 @@ from dataclasses import replace
 import numpy as np
 
 from .config import Failure, FormationConfig, Impulse, ScenarioConfig
-from .errors import ConfigError
+from .errors import ArgumentError, ConfigError
 from .formation import Formation, make, triangle
 
 IMPULSE = 1.0  # N s: a 0.19 m/s velocity change on the 5.15 kg MVWT craft (drives every member past 5 cm)
@@ -71,10 +71,9 @@ def formation(cfg: FormationConfig) -> Formation:
     """The Formation of a FormationConfig (the thesis triangle when kind is triangle)."""
     try:
         return triangle(cfg.spacing) if cfg.kind == "triangle" else make(cfg.kind, cfg.size, cfg.spacing)
-    except ConfigError as exc:      # members at the same offset: the config's field is the spacing
-        if exc.field != "formation.offsets":
-            raise
-        raise ConfigError("formation.spacing", cfg.spacing, exc.why) from None
+    except ArgumentError as exc:    # the config's field (members at one offset: the spacing)
+        field = "spacing" if exc.field == "offsets" else exc.field
+        raise ConfigError(f"formation.{field}", getattr(cfg, field, exc.value), exc.why) from None
 
 
 __all__ = ["get", "fit", "CASES", "formation"]

@@ -12,7 +12,7 @@ from numpy.polynomial import Polynomial
 from numpy.polynomial import legendre as L
 
 from hoverform.collocation import FAMILIES, INITIAL_NOT_COLLOCATED, Collocation, collocation
-from hoverform.errors import ConfigError
+from hoverform.errors import ArgumentError
 
 SMALL_N = range(2, 13)
 MIN_N = {"lgl": 2, "cgl": 2, "lgr": 2, "lg": 2, "radau": 3}
@@ -31,7 +31,7 @@ def _exact_monomial_integral(k: int) -> float:
 @pytest.mark.parametrize("n", [2, 3, 4, 5, 12, 25, 40])
 def test_nodes_ascending_start_at_minus_one(family, n):
     if n < MIN_N[family]:
-        with pytest.raises(ConfigError, match="n_points"):
+        with pytest.raises(ArgumentError, match="n="):
             collocation(family, n)
         return
     c = collocation(family, n)
@@ -280,17 +280,17 @@ def test_cached_and_read_only():
 
 @pytest.mark.parametrize("family", ["gauss", "LGL", "", None, 5])
 def test_bad_family(family):
-    with pytest.raises(ConfigError) as e:
+    with pytest.raises(ArgumentError) as e:
         collocation(family, 5)
-    assert e.value.field == "mpc.nodes"
-    assert "mpc.nodes" in str(e.value) and "\n" not in str(e.value)
+    assert e.value.field == "family"
+    assert "family=" in str(e.value) and "\n" not in str(e.value)
 
 
 @pytest.mark.parametrize("n", [1, 0, -3, 41, 2.5, True, "5", None])
 def test_bad_n_points(n):
-    with pytest.raises(ConfigError) as e:
+    with pytest.raises(ArgumentError) as e:
         collocation("lgl", n)
-    assert e.value.field == "mpc.n_points"
+    assert e.value.field == "n"
 
 
 def test_integral_float_n_accepted():
@@ -301,21 +301,21 @@ def test_integral_float_n_accepted():
 def test_bad_horizon(H):
     c = collocation()
     for method in (c.derivative_matrix, c.quadrature_weights, lambda h: c.nodes(0.0, h)):
-        with pytest.raises(ConfigError) as e:
+        with pytest.raises(ArgumentError) as e:
             method(H)
-        assert e.value.field == "mpc.horizon"
+        assert e.value.field == "H"
 
 
 def test_bad_interpolation_points():
     c = collocation()
-    with pytest.raises(ConfigError):
+    with pytest.raises(ArgumentError):
         c.interpolation_matrix([0.0, float("nan")])
-    with pytest.raises(ConfigError):
+    with pytest.raises(ArgumentError):
         c.interpolation_matrix(np.zeros((2, 2)))
 
 
 def test_direct_construction_validates():
-    with pytest.raises(ConfigError):
+    with pytest.raises(ArgumentError):
         Collocation("lgl", np.array([1.0, -1.0]), np.ones(2), np.zeros((2, 2)))
-    with pytest.raises(ConfigError):
+    with pytest.raises(ArgumentError):
         Collocation("lgl", np.array([-1.0, 1.0]), np.ones(3), np.zeros((2, 2)))

@@ -8,7 +8,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from hoverform.dubins import WORDS, DubinsPath, Segment, all_paths, shortest_path, wrap_angle
-from hoverform.errors import ConfigError
+from hoverform.errors import ArgumentError
 
 PI = math.pi
 
@@ -237,9 +237,9 @@ def test_heading_continuous_random(start, goal, radius):
 
 @pytest.mark.parametrize("radius", [0.0, -1.0, float("nan"), float("inf"), True, "2"])
 def test_bad_radius(radius):
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ArgumentError) as err:
         shortest_path((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), radius)
-    assert err.value.field == "scenario.radius"
+    assert err.value.field == "radius"
 
 
 @pytest.mark.parametrize("pose", [(0.0, 0.0), (0.0, 0.0, float("nan")), (0.0, float("inf"), 0.0), "abc", None, (0, 0, "x")])
@@ -247,16 +247,16 @@ def test_bad_radius(radius):
 def test_bad_pose(pose, which):
     args = {"start": (5.0, 5.0, 0.0), "goal": (1.0, 0.0, 0.0)}
     args[which] = pose
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ArgumentError) as err:
         all_paths(args["start"], args["goal"], 1.0)
-    assert err.value.field == f"scenario.{which}"
+    assert err.value.field.split("[")[0] == which   # the pose, or its bad element
 
 
 @pytest.mark.parametrize("goal", [(1.0, 2.0, 0.5), (1.0, 2.0, 0.5 + 2 * PI)])
 def test_start_equal_to_goal(goal):
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ArgumentError) as err:
         shortest_path((1.0, 2.0, 0.5), goal, 1.0)
-    assert err.value.field == "scenario.goal"
+    assert err.value.field == "goal"
 
 
 def test_same_place_other_heading_is_a_loop():
@@ -266,8 +266,8 @@ def test_same_place_other_heading_is_a_loop():
 
 
 def test_segment_checks_its_curvature_sign():
-    with pytest.raises(ConfigError):
+    with pytest.raises(ArgumentError):
         Segment("L", 1.0, -0.5)
-    with pytest.raises(ConfigError):
+    with pytest.raises(ArgumentError):
         Segment("S", -1.0, 0.0)
     assert isinstance(shortest_path((0, 0, 0), (1, 0, 0), 1.0), DubinsPath)

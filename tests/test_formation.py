@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hoverform import formation as F
-from hoverform.errors import ConfigError
+from hoverform.errors import ArgumentError
 from hoverform.formation import Formation
 
 GENERATORS = ("line", "column", "wedge", "grid")
@@ -136,7 +136,7 @@ def test_rotate_to():
     np.testing.assert_allclose(f.rotate_to(math.pi), -f.offsets, atol=1e-15)
     t = F.triangle()
     np.testing.assert_allclose(np.hypot(*t.rotate_to(0.7).T), t.distances, rtol=1e-14)
-    with pytest.raises(ConfigError):
+    with pytest.raises(ArgumentError):
         f.rotate_to(float("nan"))
 
 
@@ -254,9 +254,9 @@ def test_extents_when_all_on_one_side():
     ],
 )
 def test_bad_offsets(offsets):
-    with pytest.raises(ConfigError) as e:
+    with pytest.raises(ArgumentError) as e:
         Formation(offsets)
-    assert e.value.field == "formation.offsets"
+    assert e.value.field == "offsets"
     assert "\n" not in str(e.value)
 
 
@@ -264,45 +264,45 @@ def test_close_pair_detection_large():
     p = F.grid(5000, 0.5).offsets.copy()
     Formation(p)  # fine
     p[4321] = p[17] + [3e-7, -4e-7]
-    with pytest.raises(ConfigError, match="members 18 and 4322"):
+    with pytest.raises(ArgumentError, match="members 18 and 4322"):
         Formation(p)
 
 
 def test_bad_names():
-    with pytest.raises(ConfigError) as e:
+    with pytest.raises(ArgumentError) as e:
         Formation([[1.0, 0.0], [2.0, 0.0]], names=("a",))
-    assert e.value.field == "formation.names"
-    with pytest.raises(ConfigError):
+    assert e.value.field == "names"
+    with pytest.raises(ArgumentError):
         Formation([[1.0, 0.0], [2.0, 0.0]], names=("a", "a"))
 
 
 @pytest.mark.parametrize(
     "args,field",
     [
-        (("hexagon", 3, 0.6), "formation.kind"),
-        ((None, 3, 0.6), "formation.kind"),
-        (("triangle", 4, 0.6), "formation.size"),
-        (("line", 0, 0.6), "formation.size"),
-        (("grid", -2, 0.6), "formation.size"),
-        (("grid", 2.5, 0.6), "formation.size"),
-        (("wedge", True, 0.6), "formation.size"),
-        (("line", 3, 0.0), "formation.spacing"),
-        (("line", 3, -1.0), "formation.spacing"),
-        (("column", 3, float("nan")), "formation.spacing"),
-        (("column", 3, float("inf")), "formation.spacing"),
-        (("triangle", 3, 0.0), "formation.spacing"),
-        (("grid", 3, "1"), "formation.spacing"),
+        (("hexagon", 3, 0.6), "kind"),
+        ((None, 3, 0.6), "kind"),
+        (("triangle", 4, 0.6), "size"),
+        (("line", 0, 0.6), "size"),
+        (("grid", -2, 0.6), "size"),
+        (("grid", 2.5, 0.6), "size"),
+        (("wedge", True, 0.6), "size"),
+        (("line", 3, 0.0), "spacing"),
+        (("line", 3, -1.0), "spacing"),
+        (("column", 3, float("nan")), "spacing"),
+        (("column", 3, float("inf")), "spacing"),
+        (("triangle", 3, 0.0), "spacing"),
+        (("grid", 3, "1"), "spacing"),
     ],
 )
 def test_make_bad_input(args, field):
-    with pytest.raises(ConfigError) as e:
+    with pytest.raises(ArgumentError) as e:
         F.make(*args)
     assert e.value.field == field
     assert field in str(e.value) and "\n" not in str(e.value)
 
 
 def test_generator_bad_input():
-    with pytest.raises(ConfigError, match="formation.spacing"):
+    with pytest.raises(ArgumentError, match="side"):
         F.triangle(-0.6)
-    with pytest.raises(ConfigError, match="formation.size"):
+    with pytest.raises(ArgumentError, match="size"):
         F.wedge(0, 1.0)

@@ -86,10 +86,8 @@ def test_nlp_solvers_agree():
 def test_unknown_solver_and_bad_qp():
     with pytest.raises(ConfigError, match="solver.name"):
         make(SolverConfig(name="snopt"))
-    s = make(SolverConfig(name="sqp", options={"qpsol": "nope"}))
-    ocp, *_ = _one_craft(n=3)
-    with pytest.raises(ConfigError, match="qpsol"):
-        s.build(ocp.nlp)
+    with pytest.raises(ConfigError, match="qpsol"):      # when made, before any build
+        make(SolverConfig(name="sqp", options={"qpsol": "nope"}))
     assert {"ipopt", "sqp"} <= set(REGISTRY)
 
 

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hoverform.dubins import Segment, shortest_path, wrap_angle
-from hoverform.errors import ConfigError, PathDomainError
+from hoverform.errors import ArgumentError, PathDomainError
 from hoverform.path import AFTER_END, BEFORE_START, NOT_UNIQUE, OK, Path, Projection
 
 PI = math.pi
@@ -171,19 +171,19 @@ def test_sample(thesis):
 
 
 def test_bad_construction():
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ArgumentError) as err:
         Path((0.0, float("nan"), 0.0), (Segment("S", 1.0, 0.0),))
-    assert err.value.field == "path.start_pose"
-    with pytest.raises(ConfigError) as err:
+    assert err.value.field.split("[")[0] == "start_pose"
+    with pytest.raises(ArgumentError) as err:
         Path((0.0, 0.0, 0.0), (Segment("S", 0.0, 0.0),))
-    assert err.value.field == "path.segments"
+    assert err.value.field == "segments"
     dubins = shortest_path((0.0, 0.0, 0.0), (0.0, 7.0, PI), R)
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ArgumentError) as err:
         Path.from_dubins(dubins, -0.1, 0.72)
-    assert err.value.field == "scenario.lead_in"
-    with pytest.raises(ConfigError) as err:
+    assert err.value.field == "lead_in"
+    with pytest.raises(ArgumentError) as err:
         Path.from_dubins(dubins, 0.72, float("inf"))
-    assert err.value.field == "scenario.lead_out"
+    assert err.value.field == "lead_out"
 
 
 # --- projection -----------------------------------------------------------

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 
 import hoverform
 from bench import faults
-from hoverform.config import RunConfig, from_dict, to_dict
+from hoverform.config import MpcConfig, RunConfig, ScenarioConfig, from_dict, to_dict
 from hoverform.errors import ConfigError
 from hoverform.vehicle import PRESETS
 
@@ -288,3 +288,19 @@ def valid_config(draw):
 def test_valid_configs_pass(d):
     exc = outcome(d)
     assert exc is None, f"{exc}"
+
+
+@pytest.mark.parametrize("kw, field", [
+    ({"scenario": ScenarioConfig(goal=(0.0, 0.0, 2 * math.pi))}, "scenario.goal"),   # equal to the start up to a turn
+    ({"mpc": MpcConfig(nodes="radau", n_points=2)}, "mpc.n_points"),                 # radau needs 3 nodes
+    ({"scenario": ScenarioConfig(lead_in=0.1)}, "scenario.lead_in"),                # shorter than the triangle behind V_c
+])
+def test_what_only_the_geometry_can_find_is_named_by_its_config_field(kw, field):
+    """The geometry and numerics modules raise ArgumentError about their own arguments
+    (goal, n, lead_in); the config layer (hoverform.validate) names the config field."""
+    from hoverform.errors import ArgumentError
+
+    with pytest.raises(ConfigError) as e:
+        hoverform.validate(RunConfig(**kw))
+    assert e.value.field == field and "\n" not in str(e.value)
+    assert not isinstance(e.value, ArgumentError)
