@@ -479,14 +479,15 @@ def job(cfg: DictConfig) -> dict:
             progress.message("nlp: " + ", ".join(f"{k.removeprefix('nlp_')} {sizes[k]}" for k in
                                                  ("nlp_variables", "nlp_constraints", "nlp_nonzeros") if k in sizes))
         else:
+            from hoverform.result import STEP_COLUMNS
             from hoverform.run import run
 
             rerun = _rerun_observer(job_dir / records.RRD_FILE, bench["viewer"]) if bench["log_rerun"] else None
             fan = _Ended(Fanout(progress, rerun))
-            result = run(run_cfg, observer=fan, seed=seed)
+            # steps.parquet is streamed in row groups (memory flat in the steps), in place once the run ends
+            result = run(run_cfg, observer=fan, seed=seed, sink=records.StepsWriter(job_dir, STEP_COLUMNS))
             if not fan.ended:
                 fan.on_end(result, None)
-            records.write_steps(job_dir, result.steps)
             _merge(record, result.summary)
             record["status"], record["error"] = _status(result.summary)
     except Exception as exc:  # noqa: BLE001 - a failing job must not stop the sweep

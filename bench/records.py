@@ -47,6 +47,7 @@ from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 SCHEMA_VERSION = 1
@@ -286,6 +287,45 @@ def write_result(job_dir, record: dict) -> Path:
 def write_steps(job_dir, steps: pd.DataFrame) -> Path:
     """``<job_dir>/steps.parquet`` (atomically)."""
     return atomic_write(Path(job_dir) / STEPS_FILE, lambda p: steps.to_parquet(p, index=False))
+
+
+class StepsWriter:
+    """``<job_dir>/steps.parquet`` as the run goes (a hoverform StepSink): each block of
+    steps is one row group of a temporary file beside it, which ``close`` fsyncs and
+    moves into place (readers see no file or the whole one); ``abort`` removes it."""
+
+    def __init__(self, job_dir, columns=()):
+        self.path, self.columns = Path(job_dir) / STEPS_FILE, list(columns)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+        os.close(fd)
+        self.tmp, self.writer = Path(tmp), None
+
+    def write(self, columns: dict) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pydict({c: np.asarray(v) for c, v in columns.items()})   # numbers: no copy
+        if self.writer is None:
+            self.writer = pq.ParquetWriter(self.tmp, table.schema)
+        self.writer.write_table(table.cast(self.writer.schema))
+
+    def close(self) -> None:
+        if self.writer is None:         # no step at all: the empty table
+            self.write({c: [] for c in self.columns})
+        self.writer.close()
+        os.chmod(self.tmp, 0o666 & ~_umask())
+        fd = os.open(self.tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(self.tmp, self.path)
+
+    def abort(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+        self.tmp.unlink(missing_ok=True)
 
 
 def write_config(job_dir, yaml_text: str) -> Path:

@@ -23,10 +23,11 @@ from .dubins import wrap_angle
 from .mpc import BRAKING, Plan, braking
 from .path import STATUS_REASON
 from .plant import Plant
-from .result import STEP_COLUMNS, Observer, RunResult, StepData
+from .result import STEP_COLUMNS, Observer, RunResult, StepData, StepSink
 
 STOPPED = 0.01      # m/s: below this every craft counts as stopped after OFF
 STOP_TIMEOUT = 20.0  # s of braking after OFF before the run is ended anyway
+SINK_ROWS = 50_000   # (step, craft) rows buffered before a block goes to the sink (~14 MB)
 
 
 class DomainExit(Exception):
@@ -66,8 +67,8 @@ class Errors:
 class ClosedLoop:
     """One run of ``setup`` (hoverform.run.Setup) on ``plant``; :meth:`run` steps it to its end."""
 
-    def __init__(self, setup, plant: Plant, observer: Observer | None = None):
-        self.su, self.plant, self.observer = setup, plant, observer
+    def __init__(self, setup, plant: Plant, observer: Observer | None = None, sink: StepSink | None = None):
+        self.su, self.plant, self.observer, self.sink = setup, plant, observer, sink
         cfg = setup.cfg
         self.cfg, self.Ts = cfg, cfg.mpc.sample_time
         self.window = max(0.5, 3.0 * cfg.reference.u_ref * cfg.mpc.sample_time)   # m, projection search
@@ -77,7 +78,9 @@ class ClosedLoop:
                               key=lambda kv: kv[1].at_s)
         n = len(setup.offsets)
         self.s_guess = setup.refs.start_coords()[0] if sc.initial == "formation" else np.full(n, sc.line_start_s)
-        self.rows, self.events, self.off_since, self.last_mode = [], [], None, None
+        self.rows = []          # step rows not yet handed to the sink (all of them without one)
+        self.per_step = []      # metrics.reduce_step of every step: the run's figures come from these
+        self.events, self.off_since, self.last_mode, self.last = [], None, None, None
         self.info = run_info(setup)
 
     # -- the phases of one step ---------------------------------------------------
@@ -162,11 +165,22 @@ class ClosedLoop:
 
     def record(self, data: StepData, plan: Plan | None, t_step: float) -> None:
         stalled = plan.stalled if plan is not None and plan.stalled is not None else np.zeros(len(data.state), bool)
-        self.rows.append(_rows(data, stalled, t_step))
+        row = _rows(data, stalled, t_step)
+        self.rows.append(row)
+        self.per_step.append(metrics.reduce_step(row))
+        self.last = row
+        if self.sink is not None and len(self.rows) * len(data.state) >= SINK_ROWS:
+            self.flush()
         self.events += data.events
         self.last_mode = data.mode
         if self.observer:
             self.observer.on_step(data)
+
+    def flush(self) -> None:
+        """Hand the buffered steps to the sink as one block of columns."""
+        if self.rows:
+            self.sink.write(_columns(self.rows))
+            self.rows = []
 
     # -- the loop --------------------------------------------------------------------
     def step(self, step: int) -> tuple[str | None, str | None]:
@@ -209,16 +223,44 @@ class ClosedLoop:
                 status = "off" if self.off_since is not None else "ok"
         except DomainExit as exc:
             status, error = "failed", str(exc)
-            self.events.append({"step": len(self.rows), "t": len(self.rows) * self.Ts, "kind": "domain",
-                                "craft": exc.craft, "detail": exc.reason})
+            n = len(self.per_step)
+            self.events.append({"step": n, "t": n * self.Ts, "kind": "domain", "craft": exc.craft, "detail": exc.reason})
         except BaseException as exc:
+            if self.sink is not None:
+                self.sink.abort()
             if self.observer:
                 self.observer.on_end(None, exc)
             raise
-        result = _result(self.su, self.rows, self.events, status, error, self.info, time.perf_counter() - t_wall)
+        if self.sink is not None:
+            self.flush()
+            self.sink.close()
+        result = self.result(status, error, time.perf_counter() - t_wall)
         if self.observer:
             self.observer.on_end(result, None)
         return result
+
+    def result(self, status: str, error: str | None, wall: float) -> RunResult:
+        """The run's figures (from the per-step rows), its steps (unless streamed) and events."""
+        su, cfg, rows = self.su, self.cfg, self.per_step
+        steps = pd.DataFrame(_columns(self.rows) if self.rows else {c: [] for c in STEP_COLUMNS})
+        per = pd.DataFrame(rows)
+        summary = metrics.summarize(per, cfg.mpc.sample_time) if rows else {"n_steps": 0}
+        summary.setdefault("min_separation_m", float("nan"))
+        summary.update(self.info["nlp"])
+        at = [e.at_s for e in cfg.scenario.impulses]
+        if at and rows:
+            summary["recovery_lengths_m"] = metrics.recoveries(per.s.to_numpy(), per.verr_max.to_numpy(), at)
+        last = self.last
+        summary.update({
+            "status": status if error is None else "failed", "error": error,
+            "reached_end": bool(rows) and status == "ok" and last["s"][0] >= su.refs.profile.s_end,
+            "all_stopped": bool(rows) and bool(np.all(np.abs(np.c_[last["u"], last["v"]]) < STOPPED)),
+            "n_vehicles": len(su.offsets), "n_members": su.formation.n,
+            "stalled_steps": summary.get("stalled_steps", 0), "solver_fallbacks": summary.get("solver_fallbacks", 0),
+            "wall_time_s": wall,
+            "prepare_time_s": self.info.get("prepare_time_s", float("nan")),
+        })
+        return RunResult(summary=summary, steps=steps, events=self.events, info=self.info)
 
 
 def run_info(su) -> dict:
@@ -278,37 +320,6 @@ def _rows(d: StepData, stalled: np.ndarray, t_step: float) -> dict:
     }
 
 
-def _result(su, rows, events, status, error, info, wall) -> RunResult:
-    cols = list(STEP_COLUMNS)
-    steps = (pd.DataFrame({c: np.concatenate([r[c] for r in rows]) for c in cols}) if rows
-             else pd.DataFrame({c: [] for c in cols}))
-    cfg = su.cfg
-    summary = metrics.summarize(steps, cfg.mpc.sample_time) if rows else {"n_steps": 0}
-    members = steps[~steps.virtual.astype(bool)] if rows else steps
-    summary["min_separation_m"] = _min_sep(members)
-    summary.update({k: v for k, v in info["nlp"].items()})
-    at = [e.at_s for e in cfg.scenario.impulses]
-    if at and rows:
-        per = steps[steps.craft == 0]
-        err = members.groupby("step").formation_err.max().to_numpy()
-        summary["recovery_lengths_m"] = metrics.recoveries(per.s.to_numpy(), err, at)
-    summary.update({
-        "status": status if error is None else "failed", "error": error,
-        "reached_end": bool(rows) and status == "ok" and rows[-1]["s"][0] >= su.refs.profile.s_end,
-        "all_stopped": bool(rows) and bool(np.all(np.abs(steps[steps.step == steps.step.max()][["u", "v"]].to_numpy()) < STOPPED)),
-        "n_vehicles": len(su.offsets), "n_members": su.formation.n,
-        "stalled_steps": int(steps.stalled.sum()) if rows else 0,
-        "solver_fallbacks": int((steps[steps.craft == 0]["plan"] == "fallback").sum()) if rows else 0,
-        "wall_time_s": wall,
-        "prepare_time_s": info.get("prepare_time_s", float("nan")),
-    })
-    return RunResult(summary=summary, steps=steps, events=events, info=info)
-
-
-def _min_sep(members: pd.DataFrame) -> float:
-    if members.empty or members.craft.nunique() < 2:
-        return float("nan")
-    best = np.inf
-    for _, g in members.groupby("step"):
-        best = min(best, metrics.min_separation(g[["x", "y"]].to_numpy()))
-    return float(best)
+def _columns(rows: list) -> dict:
+    """Step rows (dicts of per-craft arrays) as one block of columns."""
+    return {c: np.concatenate([r[c] for r in rows]) for c in STEP_COLUMNS}

@@ -11,6 +11,7 @@ import pandas as pd
 from .formation import slots
 
 BOUND = 0.05  # m, the thesis's formation bound
+KDTREE_ABOVE = 64   # craft: above this, the least separation comes from a k-d tree
 
 
 def vector_error(pos: np.ndarray, psi_c: float, offsets: np.ndarray) -> np.ndarray:
@@ -19,10 +20,15 @@ def vector_error(pos: np.ndarray, psi_c: float, offsets: np.ndarray) -> np.ndarr
 
 
 def min_separation(pos: np.ndarray) -> float:
-    """Smallest distance between any two real craft (rows of pos, V_c excluded by the caller)."""
+    """Smallest distance between any two real craft (rows of pos, V_c excluded by the caller):
+    all pairs for a few craft, a k-d tree's nearest neighbours for many."""
     n = len(pos)
     if n < 2:
         return float("nan")
+    if n > KDTREE_ABOVE:
+        from scipy.spatial import cKDTree
+
+        return float(cKDTree(pos).query(pos, k=2)[0][:, 1].min())
     best = np.inf
     for i in range(0, n, 256):                      # chunks keep memory O(256 n)
         d = np.linalg.norm(pos[i:i + 256, None, :] - pos[None, :, :], axis=-1)
@@ -62,46 +68,71 @@ def _stats(x: np.ndarray, prefix: str) -> dict:
             f"{prefix}_p95_s": float(np.percentile(x, 95)), f"{prefix}_max_s": float(x.max())}
 
 
-def summarize(steps: pd.DataFrame, sample_time: float) -> dict:
-    """One flat dict of run figures from the per-step, per-craft table."""
-    per_step = steps[steps.craft == 0].set_index("step")
-    members = steps[~steps.virtual]
+#: the V_c row's columns a per-step row keeps (the solver's and the loop's figures of the step)
+STEP_SCALARS = ("step", "t", "s", "solve_time", "t_step", "solver_ok", "solver_result", "iterations",
+                "objective", "t_params", "t_solve", "t_extract", "plan")
+
+
+def reduce_step(columns: dict) -> dict:
+    """One step's row of per-craft columns (V_c first, then the members) reduced to the
+    scalars the run's figures need: V_c's STEP_SCALARS and, over the members, the max
+    and sum of |lat_err|, formation_err and |ekc|, their count, their least separation
+    and the stalled craft (all craft)."""
+    out = {k: columns[k][0] for k in STEP_SCALARS}
+    lat, verr, ekc = np.abs(columns["lat_err"][1:]), columns["formation_err"][1:], np.abs(columns["ekc"][1:])
+    n = len(lat)
+    for name, x in (("lat", lat), ("verr", verr), ("ekc", ekc)):
+        out[f"{name}_max"] = float(x.max()) if n else 0.0
+        out[f"{name}_sum"] = float(x.sum())
+    out["members"] = n
+    out["min_sep"] = min_separation(np.stack([columns["x"][1:], columns["y"][1:]], axis=1))
+    out["stalled"] = int(np.sum(columns["stalled"]))
+    return out
+
+
+def reduce_steps(steps: pd.DataFrame) -> pd.DataFrame:
+    """:func:`reduce_step` of every step of a whole step table (one row per step)."""
+    cols = [c for c in steps.columns]
+    rows = [reduce_step({c: g[c].to_numpy() for c in cols}) for _, g in steps.sort_values(["step", "craft"]).groupby("step")]
+    return pd.DataFrame(rows)
+
+
+def summarize(per_step: pd.DataFrame, sample_time: float) -> dict:
+    """One flat dict of run figures from the per-step rows (:func:`reduce_step`)."""
     out = {"n_steps": int(len(per_step))}
+    if not len(per_step):
+        return out
     st = per_step.solve_time.to_numpy()
     out.update(_stats(st, "solve_time"))
     out.update(_stats(per_step.t_step.to_numpy(), "step_time"))
     out["rt_violations"] = int((st > sample_time).sum())
     out["rt_violation_share"] = float(out["rt_violations"] / max(len(st), 1))
-    res = per_step.solver_result if "solver_result" in per_step else None
-    if res is None:
-        out["solver_failures"] = int((~per_step.solver_ok).sum())
-        out["solver_unconverged"] = 0
-        out["solver_rescues"] = 0
-    else:     # a solve stopped at its limit is not a success, nor a failure: counted apart
-        out["solver_failures"] = int((res == "failed").sum())
-        out["solver_unconverged"] = int((res == "unconverged").sum())
-        out["solver_rescues"] = int((res == "rescued").sum())
-    out["iterations_mean"] = float(per_step.iterations.mean()) if len(per_step) else float("nan")
-    out["iterations_max"] = int(per_step.iterations.max()) if len(per_step) else 0
-    out["objective_mean"] = float(np.nanmean(per_step.objective)) if len(per_step) else float("nan")
+    res = per_step.solver_result   # a solve stopped at its limit is not a success, nor a failure: counted apart
+    out["solver_failures"] = int((res == "failed").sum())
+    out["solver_unconverged"] = int((res == "unconverged").sum())
+    out["solver_rescues"] = int((res == "rescued").sum())
+    out["iterations_mean"] = float(per_step.iterations.mean())
+    out["iterations_max"] = int(per_step.iterations.max())
+    obj = per_step.objective.to_numpy(float)
+    out["objective_mean"] = float(np.mean(obj[~np.isnan(obj)])) if (~np.isnan(obj)).any() else float("nan")
     for col in ("t_params", "t_solve", "t_extract"):
-        out[f"{col}_mean_s"] = float(per_step[col].mean()) if len(per_step) else float("nan")
+        out[f"{col}_mean_s"] = float(per_step[col].mean())
     out["t_overhead_mean_s"] = out["t_params_mean_s"] + out["t_extract_mean_s"]
-    lat = members.lat_err.abs()
-    out["pos_err_max_m"] = float(lat.max()) if len(lat) else 0.0
-    out["pos_err_mean_m"] = float(lat.mean()) if len(lat) else 0.0
-    out["formation_err_max_m"] = float(members.formation_err.max()) if len(members) else 0.0
-    out["formation_err_mean_m"] = float(members.formation_err.mean()) if len(members) else 0.0
-    out["ekc_max_m"] = float(members.ekc.abs().max()) if len(members) else 0.0
-    out["ekc_mean_m"] = float(members.ekc.abs().mean()) if len(members) else 0.0
-    out["end_s_m"] = float(per_step.s.iloc[-1]) if len(per_step) else float("nan")
-    out["sim_time_s"] = float(per_step.t.iloc[-1] + sample_time) if len(per_step) else 0.0
-    if len(members):
-        by_step = members.groupby("step")
+    count = per_step.members.sum()
+    for name, key in (("lat", "pos_err"), ("verr", "formation_err"), ("ekc", "ekc")):
+        out[f"{key}_max_m"] = float(per_step[f"{name}_max"].max()) if count else 0.0
+        out[f"{key}_mean_m"] = float(per_step[f"{name}_sum"].sum() / count) if count else 0.0
+    out["end_s_m"] = float(per_step.s.iloc[-1])
+    out["sim_time_s"] = float(per_step.t.iloc[-1] + sample_time)
+    if count:
         s_c = per_step.s.to_numpy()
-        out["converge_length_m"] = settle_length(s_c, by_step.ekc.apply(lambda e: e.abs().max()).to_numpy())
-        worst = by_step.formation_err.max()
-        out["converge_length_vector_m"] = settle_length(s_c, worst.to_numpy())
-        over = worst.index[worst.to_numpy() > BOUND]
-        out["first_step_over_bound"] = int(over[0]) if len(over) else None
+        out["converge_length_m"] = settle_length(s_c, per_step.ekc_max.to_numpy())
+        worst = per_step.verr_max.to_numpy()
+        out["converge_length_vector_m"] = settle_length(s_c, worst)
+        over = np.flatnonzero(worst > BOUND)
+        out["first_step_over_bound"] = int(per_step.step.iloc[over[0]]) if len(over) else None
+    sep = per_step.min_sep.to_numpy(float)
+    out["min_separation_m"] = float(np.nanmin(sep)) if np.isfinite(sep).any() else float("nan")
+    out["stalled_steps"] = int(per_step.stalled.sum())
+    out["solver_fallbacks"] = int((per_step.plan == "fallback").sum())
     return out

@@ -1,7 +1,8 @@
 """What a closed-loop run returns, and the observer hook that sees it happen.
 
 ``RunResult.summary``: one flat dict (the figures of spec 8, no identity or
-provenance: bench adds those). ``RunResult.steps``: one row per (step, craft),
+provenance: bench adds those). ``RunResult.steps``: one row per (step, craft)
+(empty when the run streamed them to a :class:`StepSink`),
 columns listed in ``STEP_COLUMNS`` (times in s: ``solve_time`` around
 the solver call; ``t_params``/``t_solve``/``t_extract`` its breakdown;
 ``t_step`` the whole control step from measurement to inputs; ``mode`` the velocity
@@ -70,6 +71,17 @@ class Observer(Protocol):
     def on_start(self, info: dict) -> None: ...
     def on_step(self, data: StepData) -> None: ...
     def on_end(self, result: "RunResult | None", error: BaseException | None) -> None: ...
+
+
+class StepSink(Protocol):
+    """Takes the step table as the run makes it (bench: steps.parquet in row groups), so
+    that memory does not grow with the number of steps. ``write`` gets blocks of whole
+    steps as columns (``STEP_COLUMNS``, arrays of one length); ``close`` is called once
+    after the last block, when the run has ended (``abort`` instead if it raised)."""
+
+    def write(self, columns: dict) -> None: ...
+    def close(self) -> None: ...
+    def abort(self) -> None: ...
 
 
 @dataclass

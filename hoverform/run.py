@@ -27,7 +27,7 @@ from .ocp import spatial as ocp_spatial
 from .ocp import temporal as ocp_temporal
 from .path import Path
 from .plant import Plant
-from .result import Observer, RunResult
+from .result import Observer, RunResult, StepSink
 from .solvers import make as make_solver
 from .spatial import Q_MIN
 from .vehicle import UNSUPPORTED
@@ -79,9 +79,9 @@ def _plan(cfg: RunConfig):
 
 def check_feasible(cfg: RunConfig, refs: reference.References) -> None:
     """Domain and actuator checks that need the references (one-line ConfigErrors)."""
-    qk = 1.0 - refs.d_exact * refs.kappa
+    qk = np.array([np.min(1.0 - d * kap) for d, kap in zip(refs.d_exact, refs.kappa)])   # per craft
     if qk.min() <= Q_MIN:
-        k = int(np.argmin(qk.min(axis=1)))
+        k = int(np.argmin(qk))
         raise ConfigError("formation.spacing", cfg.formation.spacing,
                           f"member {k} comes within {Q_MIN:.0%} of a curve's centre (1 - d kappa = "
                           f"{qk.min():.3g}); widen scenario.radius or shrink the formation")
@@ -205,15 +205,17 @@ def initial_state(su: Setup) -> np.ndarray:
     return x
 
 
-def run(cfg: RunConfig | Checked, observer: Observer | None = None, seed: int | None = 0) -> RunResult:
+def run(cfg: RunConfig | Checked, observer: Observer | None = None, seed: int | None = 0,
+        sink: StepSink | None = None) -> RunResult:
     """Run one closed loop to the end of the path (or OFF, or failure): hoverform.loop.
 
     ``cfg``: a config, or what :func:`validate` returned for it (not validated again).
-    ``seed`` seeds the plant's measurement noise (``plant.position_noise``).
+    ``sink``: takes the step table in blocks as the run goes (``RunResult.steps`` is then
+    empty), so that memory does not grow with the steps. ``seed`` seeds the plant's measurement noise (``plant.position_noise``).
     The controller sees measured positions; every figure uses the true state.
     """
     su = build(cfg)
     cfg = su.cfg
     plant = Plant(cfg.plant.vehicle(cfg.vehicle), initial_state(su), cfg.plant.substeps,
                   cfg.plant.position_noise, seed)
-    return ClosedLoop(su, plant, observer).run()
+    return ClosedLoop(su, plant, observer, sink).run()

@@ -1,0 +1,145 @@
+"""The step table streamed to a sink (memory flat in the steps) and the run's figures
+from per-step reductions: both cross-checked against the whole table in memory."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import hoverform
+from hoverform import loop, metrics, scenarios
+from hoverform.config import FormationConfig, RunConfig, SolverConfig
+from hoverform.result import STEP_COLUMNS
+
+
+class ListSink:
+    def __init__(self):
+        self.blocks, self.closed, self.aborted = [], False, False
+
+    def write(self, columns):
+        assert set(columns) == set(STEP_COLUMNS)
+        self.blocks.append(pd.DataFrame(columns))
+
+    def close(self):
+        self.closed = True
+
+    def abort(self):
+        self.aborted = True
+
+
+def _cfg(**kw):
+    return RunConfig(scenario=scenarios.get("disturbance"), solver=SolverConfig(name="rti_daqp"), **kw)
+
+
+@pytest.fixture(scope="module")
+def both():
+    """The disturbance case in memory and streamed in blocks of a few steps."""
+    whole = hoverform.run(_cfg())
+    mp = pytest.MonkeyPatch()
+    mp.setattr(loop, "SINK_ROWS", 40)          # 4 craft: a block every 10 steps
+    try:
+        sink = ListSink()
+        streamed = hoverform.run(_cfg(), sink=sink)
+    finally:
+        mp.undo()
+    return whole, streamed, sink
+
+
+def test_streamed_blocks_are_the_whole_table(both):
+    whole, streamed, sink = both
+    assert sink.closed and not sink.aborted and len(sink.blocks) > 5
+    assert streamed.steps.empty and list(streamed.steps.columns) == list(STEP_COLUMNS)
+    got = pd.concat(sink.blocks, ignore_index=True)
+    drop = ["solve_time", "t_params", "t_solve", "t_extract", "t_step"]
+    pd.testing.assert_frame_equal(got.drop(columns=drop), whole.steps.drop(columns=drop))
+
+
+def test_the_figures_from_per_step_rows_are_those_of_the_whole_table(both):
+    """The loop reduces each step as it goes; reducing the whole table afterwards gives the
+    same figures (maxima, counts, lengths exactly; means to round-off)."""
+    whole, streamed, _ = both
+    per = metrics.reduce_steps(whole.steps)
+    again = metrics.summarize(per, _cfg().mpc.sample_time)
+    for key, value in again.items():
+        got = whole.summary[key]
+        if isinstance(value, float) and np.isnan(value):
+            assert np.isnan(got), key
+        elif isinstance(value, float):
+            assert got == pytest.approx(value, rel=1e-12, abs=0), key
+        else:
+            assert got == value, key
+    for key in ("formation_err_max_m", "ekc_max_m", "min_separation_m", "recovery_lengths_m", "n_steps",
+                "converge_length_vector_m", "solver_failures", "reached_end"):
+        assert streamed.summary[key] == whole.summary[key], key
+    # the figures are physics, not round-off: the disturbance's pushes show
+    assert 0.05 < whole.summary["formation_err_max_m"] < 0.2
+    m = whole.steps[~whole.steps.virtual]       # independently, from the table with pandas
+    assert whole.summary["formation_err_max_m"] == m.formation_err.max()
+    assert whole.summary["ekc_max_m"] == m.ekc.abs().max() and whole.summary["pos_err_max_m"] == m.lat_err.abs().max()
+    assert whole.summary["formation_err_mean_m"] == pytest.approx(m.formation_err.mean(), rel=1e-12)
+    assert whole.summary["ekc_mean_m"] == pytest.approx(m.ekc.abs().mean(), rel=1e-12)
+    sep = min(np.min([np.hypot(*(a - b)) for i, a in enumerate(g) for b in g[i + 1:]])
+              for _, g in ((k, g[["x", "y"]].to_numpy()) for k, g in m.groupby("step")))
+    assert whole.summary["min_separation_m"] == pytest.approx(sep, rel=1e-12)
+    assert whole.summary["stalled_steps"] == int(whole.steps.stalled.sum())
+
+
+def test_a_run_that_raises_aborts_its_sink():
+    class Boom:
+        def on_start(self, info):
+            pass
+
+        def on_step(self, data):
+            if data.step == 3:
+                raise RuntimeError("observer failed")
+
+        def on_end(self, result, error):
+            pass
+
+    sink = ListSink()
+    with pytest.raises(RuntimeError, match="observer failed"):
+        hoverform.run(RunConfig(max_steps=10), observer=Boom(), sink=sink)
+    assert sink.aborted and not sink.closed
+
+
+def test_steps_writer_writes_row_groups_atomically(tmp_path):
+    from bench import records
+
+    frame = pd.DataFrame({"step": np.arange(6), "craft": np.zeros(6, int), "s": np.linspace(0, 1, 6),
+                          "mode": ["track"] * 6})
+    w = records.StepsWriter(tmp_path, frame.columns)
+    w.write({c: frame[c].to_numpy()[:3] for c in frame})
+    assert not (tmp_path / records.STEPS_FILE).exists()        # nothing in place before close
+    w.write({c: frame[c].to_numpy()[3:] for c in frame})
+    w.close()
+    import pyarrow.parquet as pq
+
+    assert pq.ParquetFile(tmp_path / records.STEPS_FILE).num_row_groups == 2
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / records.STEPS_FILE), frame)
+    w2 = records.StepsWriter(tmp_path / "b", frame.columns)
+    w2.write({c: frame[c].to_numpy() for c in frame})
+    w2.abort()
+    assert list((tmp_path / "b").iterdir()) == []              # no part left behind
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(2, 300), seed=st.integers(0, 2**16), dup=st.booleans())
+def test_least_separation_k_d_tree_matches_all_pairs(n, seed, dup):
+    pos = np.random.default_rng(seed).uniform(-5, 5, (n, 2))
+    if dup:
+        pos[-1] = pos[0]
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    d[np.diag_indices(n)] = np.inf
+    assert metrics.min_separation(pos) == pytest.approx(d.min(), rel=1e-12, abs=1e-15)
+
+
+@pytest.mark.slow
+def test_a_large_streamed_run_keeps_its_shape():
+    """256 members, streamed in blocks: the same figures as in memory."""
+    cfg = RunConfig(scenario=scenarios.get("scaling"), formation=FormationConfig(kind="grid", size=256, spacing=0.6),
+                    solver=SolverConfig(name="rti_daqp"), max_steps=60)
+    sink = ListSink()
+    a, b = hoverform.run(cfg), hoverform.run(cfg, sink=sink)
+    assert len(sink.blocks) >= 1 and sum(map(len, sink.blocks)) == len(a.steps) == 60 * 257
+    assert a.summary["formation_err_max_m"] == b.summary["formation_err_max_m"] < 0.05
