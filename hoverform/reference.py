@@ -143,8 +143,10 @@ class References:
         M = int(np.ceil((s_hi - s_lo).max() / self.grid)) + 1
         self.s_lo, self.M = s_lo, M
         s_top = s_lo + self.grid * (M - 1)          # each craft's last uniform node
-        sk_all = np.maximum.accumulate(self.s_of_sigma[:, start:], axis=1)
-        breaks = [np.unique(np.r_[sk_all[k, at_switch], path.switch_points[
+        def own_s(k):     # craft k's own arc length along V_c's samples, made monotone
+            return np.maximum.accumulate(self.s_of_sigma[k, start:])
+
+        breaks = [np.unique(np.r_[own_s(k)[at_switch], path.switch_points[
             (path.switch_points > s_lo[k]) & (path.switch_points < s_top[k])]]) for k in range(n_craft)]
         nb = max(len(b) for b in breaks)
         pad = float(s_top.max()) + 1.0               # past every (clipped) query: never counted, never read
@@ -160,19 +162,21 @@ class References:
             self.nodes[k], left[k] = x[order], first[order]
         self._flat_breaks = (self.breaks + self._row_shift(np.arange(n_craft))[:, None]).ravel()
         self.d_exact = np.empty_like(self.nodes)
-        self.d_approx = np.empty_like(self.nodes)
+        self._d_approx, self._approx_knots = None, []
         self.u_r = np.empty_like(self.nodes)
-        x_in = np.clip(self.nodes, 0.0, path.length)
-        self.kappa = np.where(left, path.curvature(x_in, side="left"), path.curvature(x_in))
+        self.kappa = np.empty_like(self.nodes)
+        for i in range(0, n_craft, 64):         # in bands of craft: the temporaries stay small
+            x_in, lf = np.clip(self.nodes[i:i + 64], 0.0, path.length), left[i:i + 64]
+            self.kappa[i:i + 64] = np.where(lf, path.curvature(x_in, side="left"), path.curvature(x_in))
+        kappa_sig, kappa_sw = path.curvature(sig), path.curvature(sig[at_switch], side="left")   # V_c's
         for k in range(n_craft):
-            sk, dk, xk = sk_all[k], self.d_of_sigma[k, start:], self.nodes[k]
+            sk, dk, xk = own_s(k), self.d_of_sigma[k, start:], self.nodes[k]
             knots = self._knots(sig, sk, sigma_knots)
-            d_kn = np.interp(knots, sig, dk)
-            s_kn = np.interp(knots, sig, sk)
+            self._approx_knots.append((np.interp(knots, sig, sk), np.interp(knots, sig, dk)))
             if self.cfg.speed == "rigid":
                 # the slot's speed jumps at V_c's switch points: both sides are samples there
-                ratio_r = slot_speed_ratio(path.curvature(sig), *self.offsets[k])
-                ratio_l = slot_speed_ratio(path.curvature(sig[at_switch], side="left"), *self.offsets[k])
+                ratio_r = slot_speed_ratio(kappa_sig, *self.offsets[k])
+                ratio_l = slot_speed_ratio(kappa_sw, *self.offsets[k])
                 xp = np.insert(sk, at_switch, sk[at_switch])
                 fp = np.insert(u_c * ratio_r, at_switch, u_c[at_switch] * ratio_l)
                 self.u_r[k] = interp_sided(xk, xp, fp, left[k])
@@ -180,8 +184,17 @@ class References:
                 g_sig = 1.0 - path.curvature(np.clip(sk, 0, path.length)) * dk
                 self.u_r[k] = np.interp(xk, sk, self._speed_at_knots(sig, g_sig, u_c, knots, T))
             self.d_exact[k] = np.interp(xk, sk, dk)
-            self.d_approx[k] = smoothstep(s_kn, d_kn, xk)
         self.d_ref = self.d_exact if self.cfg.offset == "exact" else self.d_approx
+
+    @property
+    def d_approx(self) -> np.ndarray:
+        """The approximated offset (thesis 3-3-3: smoothstep between the knots) at every
+        craft's nodes; made on first use (reference.offset=approximated, or a comparison)."""
+        if self._d_approx is None:
+            self._d_approx = np.empty_like(self.nodes)
+            for k, (s_kn, d_kn) in enumerate(self._approx_knots):
+                self._d_approx[k] = smoothstep(s_kn, d_kn, self.nodes[k])
+        return self._d_approx
 
     def _row_shift(self, rows: np.ndarray) -> np.ndarray:
         """Offset that puts each craft's breaks in its own band of one sorted array (every
