@@ -674,16 +674,16 @@ class MLflowCallback(_callback_base()):
 
     def on_job_start(self, config, **kwargs) -> None:
         try:
-            from bench import app
+            from bench import config as bench_config
 
             job_dir, sweep_dir, task, overrides = self._job(config)
             try:
-                cfg, bench = app.translate(task)
-                rid = app.run_id(cfg, bench)
-            except Exception:  # noqa: BLE001 - the job records it as failed; same id as bench.app.job
+                cfg, bench = bench_config.translate(task)
+                rid = bench_config.run_id(cfg, bench)
+            except Exception:  # noqa: BLE001 - the job records it as failed; same id as bench.job.job
                 bench, rid = {"redo": True, "retry_failed": False}, records.config_hash(task)
             if not bench["redo"] and records.is_complete(job_dir, rid, accept_failed=not bench["retry_failed"]):
-                return          # bench.app.job skips it: on_job_end imports it if it is not in the store
+                return          # bench.job.job skips it: on_job_end imports it if it is not in the store
             exp_id = self._exp_id(config)
             key = job_key(job_dir, rid)
             kill_running(self.store, exp_id, key)
@@ -706,7 +706,12 @@ class MLflowCallback(_callback_base()):
             error = None
             if job_return is not None and getattr(job_return, "status", None) is not None \
                     and job_return.status.name == "FAILED":
-                error = f"the job raised: {_one_line(job_return._return_value)}"
+                try:
+                    job_return.return_value       # re-raises what the job raised
+                    raised = RuntimeError("job failed")
+                except BaseException as exc:  # noqa: BLE001 - recorded, not raised
+                    raised = exc
+                error = f"the job raised: {_one_line(raised)}"
                 record = None
             log_record(self.store, run_id, job_dir, record, error)
         except Exception as exc:  # noqa: BLE001

@@ -10,7 +10,9 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from bench import app
+from bench import app, plan
+from bench import config as bench_config
+from hoverform.errors import ConfigError
 from hoverform import scenarios
 from hoverform.config import FormationConfig, RunConfig
 from hoverform.solvers.ipopt import Ipopt
@@ -20,13 +22,13 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def composed(*overrides: str) -> dict:
-    with initialize_config_dir(config_dir=str(app.CONF_DIR), version_base="1.3"):
-        cfg = compose(app.CONFIG_NAME, overrides=list(overrides))
+    with initialize_config_dir(config_dir=str(bench_config.CONF_DIR), version_base="1.3"):
+        cfg = compose(bench_config.CONFIG_NAME, overrides=list(overrides))
     return OmegaConf.to_container(cfg, resolve=True)
 
 
 def translated(*overrides: str):
-    return app.translate(composed(*overrides))
+    return bench_config.translate(composed(*overrides))
 
 
 def test_default_config_is_hoverforms_defaults():
@@ -79,7 +81,7 @@ def test_solver_group_and_field_overrides():
     assert cfg.reference.offset == "exact" and not cfg.velocity_updater.enabled
     assert cfg.vehicle.m == 6.0 and cfg.scenario.radius == 3.0
     assert (cfg.formation.kind, cfg.formation.size) == ("line", 8)
-    assert app.translate(composed("task=size", "seed=7"))[1]["task"] == "size"
+    assert bench_config.translate(composed("task=size", "seed=7"))[1]["task"] == "size"
 
 
 @pytest.mark.parametrize("override, field", [
@@ -94,14 +96,14 @@ def test_solver_group_and_field_overrides():
     ("+foo=1", "foo"),
 ])
 def test_translate_names_the_bad_field(override, field):
-    with pytest.raises(app.ConfigError) as err:
+    with pytest.raises(ConfigError) as err:
         translated(override)
     assert err.value.field == field and "\n" not in str(err.value)
 
 
 def plan_of(*overrides: str, sweep_dir: str = "/tmp/bench-plan-test"):
-    with app.hydra_session() as hydra:
-        return app.prepare(hydra, [*overrides, f"hydra.sweep.dir={sweep_dir}"])
+    with plan.hydra_session() as hydra:
+        return plan.prepare(hydra, [*overrides, f"hydra.sweep.dir={sweep_dir}"])
 
 
 def test_default_sweep_is_the_solver_comparison():

@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 
 from bench import app, records
+from bench import config as bench_config
 from bench.progress import Fanout, Progress
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -112,8 +113,8 @@ def test_resolved_config_yaml_is_the_jobs_config(mini_sweep):
 
     cfg = OmegaConf.load(sweep / "study-fine_mpc.n_points-4" / records.CONFIG_FILE)
     assert cfg.mpc.n_points == 4 and cfg.max_steps == 3 and cfg.study == "fine" and "hydra" not in cfg
-    rc, bench = app.translate(OmegaConf.to_container(cfg))
-    assert app.run_id(rc, bench) == read(sweep / "study-fine_mpc.n_points-4")["run_id"]
+    rc, bench = bench_config.translate(OmegaConf.to_container(cfg))
+    assert bench_config.run_id(rc, bench) == read(sweep / "study-fine_mpc.n_points-4")["run_id"]
 
 
 def test_task_size_writes_nlp_sizes_without_a_closed_loop(mini_sweep):

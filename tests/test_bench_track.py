@@ -399,12 +399,12 @@ def test_the_committed_baselines_are_valid():
 
 
 def test_the_experiments_plan_the_tracked_studies(tmp_path):
-    from bench import app
+    from bench import plan
 
-    with app.hydra_session() as hydra:
-        nightly = app.prepare(hydra, ["+experiment=nightly", f"hydra.sweep.dir={tmp_path / 'n'}"])
-    with app.hydra_session() as hydra:
-        smoke = app.prepare(hydra, ["+experiment=ci_smoke", f"hydra.sweep.dir={tmp_path / 's'}"])
+    with plan.hydra_session() as hydra:
+        nightly = plan.prepare(hydra, ["+experiment=nightly", f"hydra.sweep.dir={tmp_path / 'n'}"])
+    with plan.hydra_session() as hydra:
+        smoke = plan.prepare(hydra, ["+experiment=ci_smoke", f"hydra.sweep.dir={tmp_path / 's'}"])
     pairs = [dict(j.pairs) for j in nightly.jobs]
     cases = {(p["scenario"], p["solver"]) for p in pairs if p["study"] == "cases"}
     solvers = {"ipopt", "sqp", "rti_daqp"}
@@ -425,16 +425,16 @@ def test_the_experiments_plan_the_tracked_studies(tmp_path):
 
 
 def test_a_bad_repeat_count_is_refused():
-    from bench import app
+    from bench import config as bench_config
     from hoverform.errors import ConfigError
 
-    assert app._repeat(None) == 1 and app._repeat(3) == 3
+    assert bench_config._repeat(None) == 1 and bench_config._repeat(3) == 3
     for bad in (0, -1, 1.5, "3", True):
         with pytest.raises(ConfigError) as exc:
-            app._repeat(bad)
+            bench_config._repeat(bad)
         assert exc.value.field == "experiment.repeat"
     with pytest.raises(ConfigError) as exc:
-        app.check_bench({"task": "run", "rep": 0})
+        bench_config.check_bench({"task": "run", "rep": 0})
     assert exc.value.field == "rep"
 
 

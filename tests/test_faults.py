@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 import hoverform
-from bench import app, faults, records
+from bench import faults, records
+from bench import config as bench_config
 from bench.rerun_log import RerunObserver, read_text, recording_status
 from hoverform.config import SolverConfig, from_dict
 from hoverform.solvers import REGISTRY, make
@@ -50,7 +51,7 @@ def test_fault_is_a_registered_plugin_wrapping_sqp_by_default():
     assert REGISTRY["fault"] == "hoverform.solvers.fault:Fault"
     solver = make(SolverConfig(name="fault"))
     assert isinstance(solver, Fault) and isinstance(solver.inner, Sqp) and solver.mode == "fail"
-    cfg, _ = app.translate(_composed("solver=fault"))
+    cfg, _ = bench_config.translate(_composed("solver=fault"))
     assert cfg.solver.name == "fault" and cfg.solver.options["inner"] == "sqp"
     assert isinstance(make(cfg.solver).inner, Sqp)
 
@@ -59,8 +60,8 @@ def _composed(*overrides):
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    with initialize_config_dir(config_dir=str(app.CONF_DIR), version_base="1.3"):
-        return OmegaConf.to_container(compose(app.CONFIG_NAME, overrides=list(overrides)), resolve=True)
+    with initialize_config_dir(config_dir=str(bench_config.CONF_DIR), version_base="1.3"):
+        return OmegaConf.to_container(compose(bench_config.CONFIG_NAME, overrides=list(overrides)), resolve=True)
 
 
 @pytest.mark.parametrize("mode", ["fail", "nan"])
@@ -161,7 +162,7 @@ def test_slowdown_options_are_checked_and_unknown_ones_refused():
 def test_the_slowdown_config_stands_in_for_sqp():
     container = _composed("solver=fault_slowdown")
     sqp = _composed("solver=sqp")["solver"]
-    cfg, _ = app.translate(container)
+    cfg, _ = bench_config.translate(container)
     assert cfg.solver.id == "sqp" and cfg.solver.options["mode"] == "slowdown"
     assert cfg.solver.options["factor"] == 1.5 and cfg.solver.options["inner"] == "sqp"
     assert cfg.solver.options["inner_options"] == sqp["options"]               # only the sleep differs

@@ -1,0 +1,151 @@
+"""A composed bench config (plain dict) -> the run's hoverform.RunConfig and bench's own keys.
+
+The config dataclasses of hoverform are the run's schema; bench keeps its own
+top-level keys (``BENCH_KEYS``), checks them here, and passes the rest to
+``hoverform.config.from_dict``. ``one_line`` turns any error into the one line
+the CLI prints.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from bench import records
+from hoverform.config import RunConfig, from_dict, to_dict
+from hoverform.errors import ConfigError
+
+CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+CONFIG_NAME = "config"
+
+#: top-level keys that bench keeps for itself (never passed to hoverform)
+BENCH_KEYS = ("task", "viewer", "redo", "retry_failed", "reuse", "log_rerun", "seed", "study", "experiment", "rep")
+#: top-level keys of the tracker callbacks (hydra/callbacks=mlflow: bench/mlflow.py); not part of a run
+TRACKER_KEYS = ("mlflow",)
+TASKS = ("run", "size")
+#: reuse=current: resume keeps only records of this hoverform source; stale: of any
+REUSE = ("current", "stale")
+#: top-level keys of hoverform.RunConfig
+RUN_KEYS = tuple(f.name for f in RunConfig.__dataclass_fields__.values())
+
+ENV_N_JOBS = "BENCH_N_JOBS"
+ENV_PARALLEL = "BENCH_PARALLEL"
+MAX_NAME = 120
+
+
+class BadConfig(Exception):
+    """A configuration problem found before any run (one line; exit code 2)."""
+
+
+# --------------------------------------------------------------------------- translation
+
+
+def split_config(container: dict) -> tuple[dict, dict]:
+    """(run dict for hoverform, bench-only dict) of a resolved bench config."""
+    extra = sorted(set(container) - set(RUN_KEYS) - set(BENCH_KEYS) - set(TRACKER_KEYS))
+    if extra:
+        raise ConfigError(extra[0], container[extra[0]],
+                          f"unknown field (run fields: {', '.join(RUN_KEYS)}; bench fields: {', '.join(BENCH_KEYS)})")
+    run = {k: v for k, v in container.items() if k in RUN_KEYS}
+    bench = {k: container.get(k) for k in BENCH_KEYS}
+    return run, bench
+
+
+def check_bench(bench: dict) -> dict:
+    """Validate (and default) the bench-only keys; ConfigError names the field."""
+    out = dict(bench)
+    defaults = {"task": "run", "viewer": False, "redo": False, "retry_failed": False,
+                "reuse": "current", "log_rerun": True, "seed": 0}
+    for k, v in defaults.items():
+        if out.get(k) is None and k != "seed":
+            out[k] = v
+    if out["task"] not in TASKS:
+        raise ConfigError("task", out["task"], f"must be one of {', '.join(TASKS)}")
+    for k in ("viewer", "redo", "retry_failed", "log_rerun"):
+        if not isinstance(out[k], bool):
+            raise ConfigError(k, out[k], "must be true or false")
+    if out["reuse"] not in REUSE:
+        raise ConfigError("reuse", out["reuse"], f"must be one of {', '.join(REUSE)}")
+    seed = out.get("seed")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        raise ConfigError("seed", seed, "must be a non-negative integer or null")
+    if out.get("study") is not None and not isinstance(out["study"], str):
+        raise ConfigError("study", out["study"], "must be a study name")
+    rep = out.get("rep")
+    if rep is not None and (isinstance(rep, bool) or not isinstance(rep, int) or rep < 1):
+        raise ConfigError("rep", rep, "must be a repetition number >= 1 or null")
+    exp = out.get("experiment")
+    if exp is not None:
+        if not isinstance(exp, dict):
+            raise ConfigError("experiment", exp, "must be a mapping {name, description, studies}")
+        unknown = sorted(set(exp) - {"name", "description", "studies", "repeat"})
+        if unknown:
+            raise ConfigError(f"experiment.{unknown[0]}", exp[unknown[0]],
+                              "unknown field (name, description, studies, repeat)")
+        _repeat(exp.get("repeat"))
+        studies = exp.get("studies") or {}
+        if not isinstance(studies, dict):
+            raise ConfigError("experiment.studies", studies, "must be a mapping {study: {key: values}}")
+        for name, params in studies.items():
+            if params is not None and not isinstance(params, dict):
+                raise ConfigError(f"experiment.studies.{name}", params, "must be a mapping {key: values}")
+    return out
+
+
+def translate(container: dict, check: bool = True) -> tuple[RunConfig, dict]:
+    """Resolved bench config (plain dict) -> (hoverform RunConfig, bench keys).
+
+    Raises ConfigError (one line, naming the field) for anything invalid,
+    including a solver plug-in that is unknown or not installed here, or one of
+    its options. ``check=False`` skips ``hoverform.validate`` (the job: its run
+    validates once, and the sweep validated every job before launch).
+    """
+    run, bench = split_config(container)
+    bench = check_bench(bench)
+    cfg = from_dict(run)
+    from hoverform import validate
+
+    if check and bench["task"] == "run":
+        validate(cfg)    # path, formation, references, gains, solver plug-in and its options
+    return cfg, bench
+
+
+def _repeat(value) -> int:
+    """``experiment.repeat`` as a count (null: 1); ConfigError otherwise."""
+    if value is None:
+        return 1
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError("experiment.repeat", value, "must be an integer >= 1")
+    return value
+
+
+def run_id(cfg: RunConfig, bench: dict) -> str:
+    """Hash of everything that determines a job's result."""
+    return records.config_hash({"run": to_dict(cfg), "task": bench["task"], "seed": bench.get("seed")})
+
+
+def one_line(exc: BaseException, limit: int = 400) -> str:
+    """An exception as one line: the meaningful lines of its message (and cause)."""
+    lines: list[str] = []
+    options: list[str] = []
+    for e in (exc, exc.__cause__):
+        if e is None:
+            continue
+        for raw in str(e).splitlines():
+            line = raw.strip()
+            if line.startswith("Config search path"):
+                break
+            if raw.startswith("\t") and lines and lines[-1].startswith("Available options"):
+                options.append(line)
+                continue
+            if (not line or line.startswith(("full_key:", "object_type=", "reference_type=", "See https://"))
+                    or line in lines):
+                continue
+            lines.append(line.rstrip("."))
+    if options:
+        i = next(k for k, line in enumerate(lines) if line.startswith("Available options"))
+        lines[i] = f"{lines[i].rstrip(':')}: {', '.join(options)}"
+    text = "; ".join(lines) or type(exc).__name__
+    override = getattr(exc, "override", None)
+    if isinstance(override, str) and override not in text:
+        text = f"bad override {override!r}: {text}"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
