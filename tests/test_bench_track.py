@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from bench import records, track
+from bench import baseline, perf_figures, records, track
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -283,7 +283,7 @@ def test_a_baseline_with_bad_tolerances_is_refused(baselined, perf, capsys):
 def test_update_baseline_writes_every_figure_and_keeps_the_tolerances(sweep, perf, tmp_path, capsys):
     assert run(sweep, perf, "--update-baseline") == 0
     data = json.loads((perf / "baseline.json").read_text())
-    assert data["format"] == track.BASELINE_FORMAT and data["tolerances"] == track.DEFAULT_TOLERANCES
+    assert data["format"] == baseline.BASELINE_FORMAT and data["tolerances"] == track.DEFAULT_TOLERANCES
     assert data["git_sha"] == "0123456789abcdef" and data["machine"]["hostname"] == "testhost"
     assert data["figures"]["scenario-failure_solver-sqp/status"]["value"] == "off"
     assert data["figures"]["size_solver-ipopt/nlp_nonzeros"]["value"] == 1728
@@ -477,7 +477,7 @@ def test_real_records_carry_every_tracked_figure(tmp_path, capsys):
     assert len(tracked.records) == 2
     for rec in tracked.records:
         assert rec["status"] == "ok"
-        missing = [s.figure for s in track.SPECS if s.kind != track.TIMING and s.figure not in rec]
+        missing = [s.figure for s in perf_figures.SPECS if s.kind != track.TIMING and s.figure not in rec]
         assert not missing, f"{rec['job_dir']}: the records no longer carry {missing}"
     figs = {f.name: f.value for f in track.figures(tracked)}
     assert figs["solver-sqp/solve_time_median_ratio"] > 0
@@ -533,7 +533,7 @@ SQP_T = 0.012 + 0.012 * RNG.random(120)
 def test_min_over_reps_is_per_step_and_ignores_gaps():
     a = pd.Series([3.0, 1.0, 2.0], index=[0, 1, 2])
     b = pd.Series([1.0, 5.0, np.nan, 0.5], index=[0, 1, 2, 3])
-    assert track.min_over_reps([a, b]).tolist() == [1.0, 1.0, 2.0, 0.5]
+    assert perf_figures.min_over_reps([a, b]).tolist() == [1.0, 1.0, 2.0, 0.5]
 
 
 def test_repetitions_are_one_job_timed_by_the_per_step_minimum(tmp_path):
@@ -609,13 +609,13 @@ def test_a_timing_regression_needs_the_factor_and_the_test(rep_baselined, perf, 
 
 def test_the_baseline_stores_samples_and_the_tolerances_with_their_reasons(rep_baselined, perf, tmp_path, capsys):
     data = json.loads((perf / "baseline.json").read_text())
-    assert data["version"] == track.BASELINE_VERSION == 2
+    assert data["version"] == baseline.BASELINE_VERSION == 2
     assert data["tolerances"] == track.DEFAULT_TOLERANCES
     timing = data["tolerances"]["timing"]
     assert set(timing) == {"factor", "alpha", "test", "reason"} and timing["test"] == "mannwhitneyu"
     assert data["tolerances"]["figures"]["solve_time_max_ratio"]["factor"] == 2.0
     assert all(t["reason"] for t in data["tolerances"]["figures"].values())
-    assert all(s.tolerance["reason"] for s in track.SPECS if s.tolerance)
+    assert all(s.tolerance["reason"] for s in perf_figures.SPECS if s.tolerance)
     assert list(data["samples"]) == ["scenario-nominal_solver-sqp"] and data["repetitions"]["scenario-nominal_solver-sqp"] == 3
     stored = data["samples"]["scenario-nominal_solver-sqp"]
     assert stored == sorted(stored) and stored == pytest.approx(sorted(SQP_T / IPOPT_T), rel=1e-3)
@@ -671,11 +671,11 @@ def test_calibration_sweeps_widen_a_figure_by_its_measured_noise(tmp_path, perf,
 
 def test_stored_samples_are_capped_order_statistics():
     xs = list(np.random.default_rng(5).lognormal(0, 1, 1000))
-    kept = track.store_samples(xs)
-    assert len(kept) == track.MAX_SAMPLES and kept == sorted(kept)
+    kept = baseline.store_samples(xs)
+    assert len(kept) == baseline.MAX_SAMPLES and kept == sorted(kept)
     assert kept[0] == pytest.approx(min(xs), rel=1e-3) and kept[-1] == pytest.approx(max(xs), rel=1e-3)
     assert np.median(kept) == pytest.approx(np.median(xs), rel=0.01)
-    assert track.store_samples([0.123456, 2.0]) == [0.1235, 2.0]
+    assert baseline.store_samples([0.123456, 2.0]) == [0.1235, 2.0]
 
 
 def test_a_version_1_baseline_still_loads_and_is_upgraded(sweep, perf, tmp_path, capsys):
@@ -683,7 +683,7 @@ def test_a_version_1_baseline_still_loads_and_is_upgraded(sweep, perf, tmp_path,
     old = json.loads((perf / "baseline.json").read_text())        # a version-1 file: no samples, abs + rel timing
     old.update(version=1, tolerances={**old["tolerances"], "timing": {"abs": 0.1, "rel": 0.75}})
     old.pop("samples")
-    track.check_baseline(old)
+    baseline.check_baseline(old)
     data = json.loads((perf / "baseline.json").read_text())
     data.update(version=1, tolerances={**data["tolerances"], "timing": {"abs": 0.1, "rel": 0.75}})
     data.pop("samples")
