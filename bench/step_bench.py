@@ -159,7 +159,7 @@ def dompc(su, calls: list, replay: int, craft: int) -> dict:
 
     from hoverform import spatial
 
-    cfg, vp, mpc_cfg = su.cfg, su.cfg.vehicle, su.cfg.mpc
+    vp, mpc_cfg = su.cfg.vehicle, su.cfg.mpc
     b, nz, npar = _blocks(su)
     N, H = su.controller.ocp.N, mpc_cfg.horizon
     k = min(craft, b.n)

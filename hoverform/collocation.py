@@ -28,7 +28,6 @@ points, the roots of P_N, not these nodes; spec 12, erratum 7.)
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 
 import numpy as np

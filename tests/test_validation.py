@@ -1,6 +1,6 @@
 """Bad input gets one clear line: the table of docs/validation.md, at the library and the CLI, and fuzzed.
 
-Every row of ``bench.faults.BAD_INPUTS`` must raise ``hoverform.ConfigError``
+Every row of ``bench.bad_inputs.BAD_INPUTS`` must raise ``hoverform.ConfigError``
 naming its field (from the config or from ``hoverform.validate``), and make
 ``python -m bench <override>`` exit 2 with one line naming the field and no
 sweep folder (``bench.app.main`` in this process). Hypothesis then feeds random
@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import hoverform
-from bench import faults
+from bench import bad_inputs
 from hoverform.config import MpcConfig, RunConfig, ScenarioConfig, from_dict, to_dict
 from hoverform.errors import ConfigError
 from hoverform.vehicle import PRESETS
@@ -32,29 +32,29 @@ DOC = ROOT / "docs" / "validation.md"
 # --------------------------------------------------------------------------- the table
 
 
-@pytest.mark.parametrize("row", faults.LIB_INPUTS, ids=lambda b: b.id)
+@pytest.mark.parametrize("row", bad_inputs.LIB_INPUTS, ids=lambda b: b.id)
 def test_library_rejects(row):
-    exc = faults.library_error(row)
+    exc = bad_inputs.library_error(row)
     assert isinstance(exc, ConfigError), f"{type(exc).__name__}: {exc}"
     text = str(exc)
     assert exc.field == row.field and text.startswith(f"{row.field}=") and "\n" not in text, text
     assert f"{row.field}={exc.value!r}: " in text and exc.why
 
 
-@pytest.mark.parametrize("row", faults.CLI_INPUTS, ids=lambda b: b.id)
+@pytest.mark.parametrize("row", bad_inputs.CLI_INPUTS, ids=lambda b: b.id)
 def test_cli_rejects(row, tmp_path):
-    ok, text = faults.cli_verdict(row, tmp_path / "sweep")
+    ok, text = bad_inputs.cli_verdict(row, tmp_path / "sweep")
     assert ok, text
     assert text.startswith("bench: error: ") and row.expected_cli in text
     assert not (tmp_path / "sweep").exists()
 
 
 def test_every_row_is_checked_somewhere_and_ids_are_unique():
-    ids = [b.id for b in faults.BAD_INPUTS]
+    ids = [b.id for b in bad_inputs.BAD_INPUTS]
     assert len(ids) == len(set(ids))
-    assert all(b.run is not None or b.overrides for b in faults.BAD_INPUTS)
+    assert all(b.run is not None or b.overrides for b in bad_inputs.BAD_INPUTS)
     # the rows the issue lists, by the field they name
-    fields = {b.field for b in faults.BAD_INPUTS}
+    fields = {b.field for b in bad_inputs.BAD_INPUTS}
     for f in ("scenario.radius", "mpc.horizon", "mpc.sample_time", "reference.u_ref", "vehicle.m", "scenario.goal",
               "mpc.n_points", "velocity_updater.t2", "velocity_updater.K1", "velocity_updater.K2",
               "formation.spacing", "vehicle.tau1_max", "solver.name"):
@@ -63,7 +63,7 @@ def test_every_row_is_checked_somewhere_and_ids_are_unique():
 
 def test_docs_table_lists_every_row_with_its_override_error_and_tests():
     lines = [line for line in DOC.read_text(encoding="utf-8").splitlines() if line.startswith("| ")]
-    for b in faults.BAD_INPUTS:
+    for b in bad_inputs.BAD_INPUTS:
         row = [line for line in lines if line.startswith(f"| {b.what} |")]
         assert len(row) == 1, b.id
         cells = [c.strip() for c in row[0].strip("|").split(" | ")]
@@ -72,14 +72,14 @@ def test_docs_table_lists_every_row_with_its_override_error_and_tests():
         tests = ([f"`test_library_rejects[{b.id}]`"] if b.run is not None else []) + (
             [f"`test_cli_rejects[{b.id}]`"] if b.overrides else [])
         assert cells[3] == ", ".join(tests)
-    assert len([line for line in lines if "test_" in line]) == len(faults.BAD_INPUTS)
+    assert len([line for line in lines if "test_" in line]) == len(bad_inputs.BAD_INPUTS)
 
 
 def test_a_plugin_whose_package_is_missing_is_named_and_unregistered_after():
     from hoverform.solvers import REGISTRY
 
-    row = next(b for b in faults.BAD_INPUTS if b.id == "solver-missing-package")
-    exc = faults.library_error(row)
+    row = next(b for b in bad_inputs.BAD_INPUTS if b.id == "solver-missing-package")
+    exc = bad_inputs.library_error(row)
     assert isinstance(exc, ConfigError) and "not installed" in exc.why and "hoverform_ghost_backend" in exc.why
     assert "ghost" not in REGISTRY
 
