@@ -1,7 +1,11 @@
 """A composed bench config (plain dict) -> the run's hoverform.RunConfig and bench's own keys.
 
-The config dataclasses of hoverform are the run's schema; bench keeps its own
-top-level keys (``BENCH_KEYS``), checks them here, and passes the rest to
+The config dataclasses of hoverform are the run's schema: :func:`register_schemas`
+(run on import) stores each group's dataclass in Hydra's ConfigStore as
+``<group>/schema``, and every YAML of the group starts from it (``defaults:
+[schema, _self_]``) and states only what differs, so a wrong type or an unknown
+key is refused when Hydra composes. bench keeps its own top-level keys
+(``BENCH_KEYS``), checks them here, and passes the rest to
 ``hoverform.config.from_dict``. ``one_line`` turns any error into the one line
 the CLI prints.
 """
@@ -11,8 +15,30 @@ from __future__ import annotations
 from pathlib import Path
 
 from bench import records
-from hoverform.config import RunConfig, from_dict, to_dict
+from hoverform.config import (FormationConfig, MpcConfig, PlantConfig, ReferenceConfig, RunConfig, ScenarioConfig,
+                              SolverConfig, from_dict, to_dict)
 from hoverform.errors import ConfigError
+from hoverform.vehicle import VehicleParams
+
+#: the config groups whose YAMLs start from the library's dataclass (velocity_updater
+#: does not: its gains are a number or a list, a union OmegaConf cannot type)
+SCHEMAS = {"scenario": ScenarioConfig, "formation": FormationConfig, "reference": ReferenceConfig,
+           "mpc": MpcConfig, "solver": SolverConfig, "plant": PlantConfig, "vehicle": VehicleParams}
+
+
+def register_schemas() -> None:
+    """Store each group's dataclass in Hydra's ConfigStore as ``<group>/schema``."""
+    from hydra.core.config_store import ConfigStore
+    from omegaconf import OmegaConf
+
+    cs = ConfigStore.instance()
+    for group, cls in SCHEMAS.items():
+        node = OmegaConf.structured(cls)
+        OmegaConf.set_readonly(node, False)     # the dataclasses are frozen; a YAML overrides them
+        cs.store(group=group, name="schema", node=node)
+
+
+register_schemas()
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 CONFIG_NAME = "config"

@@ -86,7 +86,6 @@ def test_solver_group_and_field_overrides():
 
 @pytest.mark.parametrize("override, field", [
     ("mpc.horizon=-1", "mpc.horizon"),
-    ("mpc.n_points=abc", "mpc.n_points"),
     ("reference.offset=roughly", "reference.offset"),
     ("+mpc.bogus=1", "mpc.bogus"),
     ("task=train", "task"),
@@ -99,6 +98,34 @@ def test_translate_names_the_bad_field(override, field):
     with pytest.raises(ConfigError) as err:
         translated(override)
     assert err.value.field == field and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("override, key", [("mpc.n_points=abc", "mpc.n_points"), ("mpc.horizon=null", "mpc.horizon"),
+                                           ("vehicle.m=[5.15]", "vehicle.m"), ("solver.max_iter=2.5", "solver.max_iter")])
+def test_the_library_dataclasses_are_the_schema_a_wrong_type_is_refused_when_composed(override, key):
+    """conf/<group>/*.yaml start from the group's hoverform dataclass (bench.config.SCHEMAS):
+    Hydra refuses a value of the wrong type while it composes, naming the key."""
+    from hydra.errors import ConfigCompositionException
+
+    with pytest.raises(ConfigCompositionException) as err:
+        composed(override)
+    assert key in str(err.value)
+    with pytest.raises(plan.BadConfig) as bad:      # the CLI: one line naming it
+        plan_of(override)
+    assert key in str(bad.value) and "\n" not in str(bad.value)
+
+
+def test_group_yamls_state_only_what_differs_from_the_dataclass():
+    """Every YAML of a schema'd group starts from the schema; the defaults come from the library."""
+    import yaml
+
+    for group, cls in bench_config.SCHEMAS.items():
+        for path in sorted((bench_config.CONF_DIR / group).glob("*.yaml")):
+            data = yaml.safe_load(path.read_text()) or {}
+            assert data.get("defaults", [None])[0] in ("schema", *[p.stem for p in path.parent.glob("*.yaml")]), path
+    cfg = composed("mpc=default")
+    from hoverform.config import MpcConfig
+    assert cfg["mpc"]["K_u"] == MpcConfig().K_u and cfg["mpc"]["horizon"] == MpcConfig().horizon
 
 
 def plan_of(*overrides: str, sweep_dir: str = "/tmp/bench-plan-test"):

@@ -1,4 +1,6 @@
 # hoverform.formation generator 'column'; formation.size=N members, spacing in m.
+defaults:
+  - schema
+  - _self_
+
 kind: column
-size: 3
-spacing: 0.6

@@ -1,4 +1,7 @@
 # hoverform.formation generator 'grid'; formation.size=N members, spacing in m.
+defaults:
+  - schema
+  - _self_
+
 kind: grid
 size: 9
-spacing: 0.6

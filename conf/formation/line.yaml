@@ -1,4 +1,6 @@
 # hoverform.formation generator 'line'; formation.size=N members, spacing in m.
+defaults:
+  - schema
+  - _self_
+
 kind: line
-size: 3
-spacing: 0.6

@@ -1,4 +1,5 @@
 # The thesis formation: equilateral triangle of 3 members, 0.6 m sides, around V_c.
-kind: triangle
-size: 3
-spacing: 0.6
+defaults:
+  - schema
+  - _self_
+

@@ -1,4 +1,7 @@
 # hoverform.formation generator 'wedge'; formation.size=N members, spacing in m.
+defaults:
+  - schema
+  - _self_
+
 kind: wedge
 size: 5
-spacing: 0.6

@@ -1,9 +1,9 @@
-# hoverform.config.PlantConfig: the simulated craft. RK4 with substeps per sample time.
-substeps: 10
-# Model mismatch (the controller keeps the nominal vehicle model): the plant's
-# mass m times mass_scale, its drag du, dv, dr times drag_scale, and Gaussian
-# noise of standard deviation position_noise (m) on the measured x, y of every
-# member, seeded from the top-level `seed`. Figures use the true state.
-mass_scale: 1.0
-drag_scale: 1.0
-position_noise: 0.0
+# hoverform.config.PlantConfig's defaults: the simulated craft, RK4 with `substeps`
+# per sample time, no model mismatch. Mismatch (the controller keeps the nominal
+# vehicle model): the plant's mass m times mass_scale, its drag du, dv, dr times
+# drag_scale, and Gaussian noise of standard deviation position_noise (m) on the
+# measured x, y of every member, seeded from the top-level `seed`. Figures use the
+# true state.
+defaults:
+  - schema
+  - _self_

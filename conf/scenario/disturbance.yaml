@@ -2,18 +2,13 @@
 # direction is relative to the craft's path heading: back opposes the motion,
 # forward pushes along it, left/right push towards that side (from the right = left).
 # magnitude in N s (hoverform.scenarios.IMPULSE = 1.0: 0.19 m/s on the MVWT craft).
+defaults:
+  - schema
+  - _self_
+
 name: disturbance
-start: [0.0, 0.0, 0.0]
-goal: [0.0, 7.0, 3.141592653589793]
-radius: 2.0
-lead_in: 0.72
-lead_out: 0.72
-initial: formation
-line_start_s: 0.6196
 impulses:
   - {craft: 1, at_s: 4.3, direction: back, magnitude: 1.0}
   - {craft: 1, at_s: 8.2, direction: left, magnitude: 1.0}
   - {craft: 2, at_s: 2.05, direction: right, magnitude: 1.0}
   - {craft: 3, at_s: 6.3, direction: forward, magnitude: 1.0}
-failures: []
-fit_formation: false

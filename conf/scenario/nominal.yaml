@@ -1,13 +1,7 @@
 # Thesis reference path (spec 9): Dubins (0, 0, 0) -> (0, 7, pi), R = 2 m, LSL;
 # start in formation at the documented minimum speed, run to the end.
+defaults:
+  - schema
+  - _self_
+
 name: nominal
-start: [0.0, 0.0, 0.0]
-goal: [0.0, 7.0, 3.141592653589793]
-radius: 2.0
-lead_in: 0.72
-lead_out: 0.72
-initial: formation
-line_start_s: 0.6196
-impulses: []
-failures: []
-fit_formation: false

@@ -5,11 +5,11 @@
 #   python -m bench solver=fault 'solver.options.fail_at=[5,6]' solver.options.mode=nan
 #   python -m bench solver=fault solver.options.mode=slow solver.time_cap=0.05
 #   python -m bench solver=fault solver.options.mode=slowdown solver.options.factor=2 solver.label=sqp
+defaults:
+  - schema
+  - _self_
+
 name: fault
-max_iter: 200
-tol: 1.0e-06
-max_failures: 3
-time_cap: null        # s; mode slow sleeps until 1.5 x time_cap
 options:
   inner: sqp          # the wrapped plug-in (any solver name)
   inner_options:      # its solver.options

@@ -8,11 +8,11 @@
 #       solver.options.factor=1.5 solver.label=sqp
 # Keep max_iter .. time_cap and inner_options equal to sqp.yaml's, so that only the
 # sleep differs from the solver it stands in for.
+defaults:
+  - schema
+  - _self_
+
 name: fault
-max_iter: 200
-tol: 1.0e-06
-max_failures: 3
-time_cap: null
 label: sqp            # the wrapped solver's results name
 options:
   inner: sqp

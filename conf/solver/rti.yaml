@@ -1,11 +1,10 @@
 # Real-time iteration on a CasADi QP solver (conic), mapped over the craft:
 # hoverform/solvers/rti.py (RtiConic; back end: hoverform/solvers/qp.py)
+defaults:
+  - schema
+  - _self_
+
 name: rti
-max_iter: 200
-tol: 1.0e-06
-max_failures: 3
-time_cap: null
-label: ""            # results name (empty: name)
 options:
   qp: conic         # the QP back end (hoverform/solvers/qp.py): a CasADi conic plug-in per craft, mapped
   conic: daqp       # daqp, qrqp, proxqp, osqp, qpoases, highs (CasADi plug-ins that load here)

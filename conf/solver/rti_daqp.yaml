@@ -1,11 +1,10 @@
 # Real-time iteration, one DAQP QP per craft per step, compiled linearisation:
 # hoverform/solvers/rti.py (the fastest plug-in here)
+defaults:
+  - schema
+  - _self_
+
 name: rti_daqp
-max_iter: 200
-tol: 1.0e-06
-max_failures: 3
-time_cap: null
-label: ""            # results name (empty: name)
 options:
   qp: daqp          # the QP back end (hoverform/solvers/qp.py): daqp, conic, osqp, qpsolvers, cvxpy
   codegen: true     # compile the linearisation to C (cached); falls back without a compiler

@@ -1,10 +1,9 @@
 # Real-time iteration on OSQP directly (set up once, values updated): hoverform/solvers/rti.py
+defaults:
+  - schema
+  - _self_
+
 name: rti_osqp
-max_iter: 200
-tol: 1.0e-06
-max_failures: 3
-time_cap: null
-label: ""            # results name (empty: name)
 options:
   qp: osqp          # the QP back end (hoverform/solvers/qp.py)
   codegen: true
