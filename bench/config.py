@@ -2,8 +2,8 @@
 
 The config dataclasses of hoverform are the run's schema: :func:`register_schemas`
 (run on import) stores each group's dataclass in Hydra's ConfigStore as
-``<group>/schema``, and every YAML of the group starts from it (``defaults:
-[schema, _self_]``) and states only what differs, so a wrong type or an unknown
+``schema/<group>``, and every YAML of the group starts from it (``defaults:
+[/schema/<group>@_here_, _self_]``) and states only what differs, so a wrong type or an unknown
 key is refused when Hydra composes. bench keeps its own top-level keys
 (``BENCH_KEYS``), checks them here, and passes the rest to
 ``hoverform.config.from_dict``. ``one_line`` turns any error into the one line
@@ -27,7 +27,8 @@ SCHEMAS = {"scenario": ScenarioConfig, "formation": FormationConfig, "reference"
 
 
 def register_schemas() -> None:
-    """Store each group's dataclass in Hydra's ConfigStore as ``<group>/schema``."""
+    """Store each group's dataclass in Hydra's ConfigStore as ``schema/<group>`` (a YAML of
+    the group starts from it: ``defaults: [/schema/<group>@_here_, _self_]``)."""
     from hydra.core.config_store import ConfigStore
     from omegaconf import OmegaConf
 
@@ -35,7 +36,7 @@ def register_schemas() -> None:
     for group, cls in SCHEMAS.items():
         node = OmegaConf.structured(cls)
         OmegaConf.set_readonly(node, False)     # the dataclasses are frozen; a YAML overrides them
-        cs.store(group=group, name="schema", node=node)
+        cs.store(group="schema", name=group, node=node)
 
 
 register_schemas()

@@ -122,7 +122,8 @@ def test_group_yamls_state_only_what_differs_from_the_dataclass():
     for group, cls in bench_config.SCHEMAS.items():
         for path in sorted((bench_config.CONF_DIR / group).glob("*.yaml")):
             data = yaml.safe_load(path.read_text()) or {}
-            assert data.get("defaults", [None])[0] in ("schema", *[p.stem for p in path.parent.glob("*.yaml")]), path
+            assert data.get("defaults", [None])[0] in (f"/schema/{group}@_here_",
+                                                       *[p.stem for p in path.parent.glob("*.yaml")]), path
     cfg = composed("mpc=default")
     from hoverform.config import MpcConfig
     assert cfg["mpc"]["K_u"] == MpcConfig().K_u and cfg["mpc"]["horizon"] == MpcConfig().horizon

@@ -1,6 +1,6 @@
 # hoverform.formation generator 'column'; formation.size=N members, spacing in m.
 defaults:
-  - schema
+  - /schema/formation@_here_
   - _self_
 
 kind: column

@@ -1,6 +1,6 @@
 # hoverform.formation generator 'grid'; formation.size=N members, spacing in m.
 defaults:
-  - schema
+  - /schema/formation@_here_
   - _self_
 
 kind: grid

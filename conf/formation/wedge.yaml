@@ -1,6 +1,6 @@
 # hoverform.formation generator 'wedge'; formation.size=N members, spacing in m.
 defaults:
-  - schema
+  - /schema/formation@_here_
   - _self_
 
 kind: wedge

@@ -6,7 +6,7 @@
 # measured choice (space: no, time: yes); input_scale actuator: the input-rate term
 # relative to the MVWT actuators the weights were tuned on.
 defaults:
-  - schema
+  - /schema/mpc@_here_
   - _self_
 
 name: default           # a label for results (the preset), not a setting

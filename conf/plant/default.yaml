@@ -5,5 +5,5 @@
 # measured x, y of every member, seeded from the top-level `seed`. Figures use the
 # true state.
 defaults:
-  - schema
+  - /schema/plant@_here_
   - _self_

@@ -6,5 +6,5 @@
 # velocity jumps by more than this (m/s; null: no slow-down). Speeds in m/s;
 # start_speed: the minimum speed craft start from (spec 5).
 defaults:
-  - schema
+  - /schema/reference@_here_
   - _self_

@@ -3,7 +3,7 @@
 # forward pushes along it, left/right push towards that side (from the right = left).
 # magnitude in N s (hoverform.scenarios.IMPULSE = 1.0: 0.19 m/s on the MVWT craft).
 defaults:
-  - schema
+  - /schema/scenario@_here_
   - _self_
 
 name: disturbance

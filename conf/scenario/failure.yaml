@@ -1,6 +1,6 @@
 # Thesis 4-2-3: V2 stops dead at 5.55 m and can no longer actuate.
 defaults:
-  - schema
+  - /schema/scenario@_here_
   - _self_
 
 name: failure

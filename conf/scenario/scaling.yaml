@@ -1,7 +1,7 @@
 # Beyond the thesis: the nominal case for any formation; pick it with
 # formation=line|wedge|grid|column formation.size=N.
 defaults:
-  - schema
+  - /schema/scenario@_here_
   - _self_
 
 name: scaling

@@ -6,7 +6,7 @@
 #   python -m bench solver=fault solver.options.mode=slow solver.time_cap=0.05
 #   python -m bench solver=fault solver.options.mode=slowdown solver.options.factor=2 solver.label=sqp
 defaults:
-  - schema
+  - /schema/solver@_here_
   - _self_
 
 name: fault

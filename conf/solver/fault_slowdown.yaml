@@ -9,7 +9,7 @@
 # Keep max_iter .. time_cap and inner_options equal to sqp.yaml's, so that only the
 # sleep differs from the solver it stands in for.
 defaults:
-  - schema
+  - /schema/solver@_here_
   - _self_
 
 name: fault

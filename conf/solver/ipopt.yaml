@@ -1,6 +1,6 @@
 # IPOPT (interior point, MUMPS) through casadi.nlpsol: hoverform/solvers/ipopt.py
 defaults:
-  - schema
+  - /schema/solver@_here_
   - _self_
 
 name: ipopt

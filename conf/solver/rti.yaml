@@ -1,7 +1,7 @@
 # Real-time iteration on a CasADi QP solver (conic), mapped over the craft:
 # hoverform/solvers/rti.py (RtiConic; back end: hoverform/solvers/qp.py)
 defaults:
-  - schema
+  - /schema/solver@_here_
   - _self_
 
 name: rti

@@ -1,6 +1,6 @@
 # Real-time iteration on a cvxpy problem built once with parameters (DPP): hoverform/solvers/rti.py
 defaults:
-  - schema
+  - /schema/solver@_here_
   - _self_
 
 name: rti_cvxpy

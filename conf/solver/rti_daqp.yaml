@@ -1,7 +1,7 @@
 # Real-time iteration, one DAQP QP per craft per step, compiled linearisation:
 # hoverform/solvers/rti.py (the fastest plug-in here)
 defaults:
-  - schema
+  - /schema/solver@_here_
   - _self_
 
 name: rti_daqp

@@ -1,6 +1,6 @@
 # Real-time iteration on OSQP directly (set up once, values updated): hoverform/solvers/rti.py
 defaults:
-  - schema
+  - /schema/solver@_here_
   - _self_
 
 name: rti_osqp

@@ -1,6 +1,6 @@
 # Real-time iteration through qpsolvers, any installed back end: hoverform/solvers/rti.py
 defaults:
-  - schema
+  - /schema/solver@_here_
   - _self_
 
 name: rti_qpsolvers

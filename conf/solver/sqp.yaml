@@ -1,6 +1,6 @@
 # CasADi sqpmethod (Gauss-Newton Hessian) with a sparse QP back end: hoverform/solvers/sqp.py
 defaults:
-  - schema
+  - /schema/solver@_here_
   - _self_
 
 name: sqp

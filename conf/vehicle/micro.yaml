@@ -1,7 +1,7 @@
 # hoverform.vehicle.PRESETS["micro"]. Supported with mpc.nodes=lgr only (hoverform.vehicle.UNSUPPORTED):
 # every formation kind inside 5 cm (2.6-4.6 cm) with lgr; with lgl it ends off, with cgl up to 10 cm.
 defaults:
-  - schema
+  - /schema/vehicle@_here_
   - _self_
 
 name: micro

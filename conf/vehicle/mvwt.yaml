@@ -1,6 +1,6 @@
 # hoverform.vehicle.PRESETS["mvwt"] (the default VehicleParams)
 defaults:
-  - schema
+  - /schema/vehicle@_here_
   - _self_
 
 name: mvwt

@@ -1,6 +1,6 @@
 # hoverform.vehicle.PRESETS["mvwt_heavy"]
 defaults:
-  - schema
+  - /schema/vehicle@_here_
   - _self_
 
 name: mvwt_heavy
