@@ -12,6 +12,7 @@ the CLI prints.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 from bench import records
@@ -77,49 +78,69 @@ def split_config(container: dict) -> tuple[dict, dict]:
     return run, bench
 
 
-def check_bench(bench: dict) -> dict:
-    """Validate (and default) the bench-only keys; ConfigError names the field."""
-    out = dict(bench)
-    defaults = {"task": "run", "viewer": False, "redo": False, "retry_failed": False,
-                "reuse": "current", "log_rerun": True, "seed": 0}
-    for k, v in defaults.items():
-        if out.get(k) is None and k != "seed":
-            out[k] = v
-    if out["task"] not in TASKS:
-        raise ConfigError("task", out["task"], f"must be one of {', '.join(TASKS)}")
-    for k in ("viewer", "redo", "retry_failed", "log_rerun"):
-        if not isinstance(out[k], bool):
-            raise ConfigError(k, out[k], "must be true or false")
-    if out["reuse"] not in REUSE:
-        raise ConfigError("reuse", out["reuse"], f"must be one of {', '.join(REUSE)}")
-    seed = out.get("seed")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
-        raise ConfigError("seed", seed, "must be a non-negative integer or null")
-    if out.get("study") is not None and not isinstance(out["study"], str):
-        raise ConfigError("study", out["study"], "must be a study name")
-    rep = out.get("rep")
-    if rep is not None and (isinstance(rep, bool) or not isinstance(rep, int) or rep < 1):
-        raise ConfigError("rep", rep, "must be a repetition number >= 1 or null")
-    exp = out.get("experiment")
-    if exp is not None:
-        if not isinstance(exp, dict):
-            raise ConfigError("experiment", exp, "must be a mapping {name, description, studies}")
-        unknown = sorted(set(exp) - {"name", "description", "studies", "repeat"})
-        if unknown:
-            raise ConfigError(f"experiment.{unknown[0]}", exp[unknown[0]],
-                              "unknown field (name, description, studies, repeat)")
-        _repeat(exp.get("repeat"))
-        studies = exp.get("studies") or {}
-        if not isinstance(studies, dict):
-            raise ConfigError("experiment.studies", studies, "must be a mapping {study: {key: values}}")
-        for name, params in studies.items():
-            if params is not None and not isinstance(params, dict):
-                raise ConfigError(f"experiment.studies.{name}", params, "must be a mapping {key: values}")
-    return out
+@dataclass(frozen=True)
+class BenchConfig:
+    """bench's own top-level keys (``BENCH_KEYS``, never passed to hoverform), checked on
+    construction (ConfigError names the key); conf/config.yaml documents each."""
+
+    task: str = "run"                 # run: the closed loop; size: only build the NLP and count it
+    viewer: bool = False              # spawn a rerun viewer for each run
+    redo: bool = False                # ignore existing complete results
+    retry_failed: bool = False        # on resume, run failed jobs again
+    reuse: str = "current"            # on resume, keep records of this hoverform source only; stale: of any
+    log_rerun: bool = True            # write run.rrd
+    seed: int | None = 0              # seeds Python's and NumPy's global generators before each job
+    study: str | None = None          # set by bench for the jobs of an experiment
+    experiment: dict | None = None    # {name, description, studies, repeat}
+    rep: int | None = None            # set by bench for the repetitions of an experiment
+
+    def __post_init__(self):
+        if self.task not in TASKS:
+            raise ConfigError("task", self.task, f"must be one of {', '.join(TASKS)}")
+        for k in ("viewer", "redo", "retry_failed", "log_rerun"):
+            if not isinstance(getattr(self, k), bool):
+                raise ConfigError(k, getattr(self, k), "must be true or false")
+        if self.reuse not in REUSE:
+            raise ConfigError("reuse", self.reuse, f"must be one of {', '.join(REUSE)}")
+        seed = self.seed
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+            raise ConfigError("seed", seed, "must be a non-negative integer or null")
+        if self.study is not None and not isinstance(self.study, str):
+            raise ConfigError("study", self.study, "must be a study name")
+        rep = self.rep
+        if rep is not None and (isinstance(rep, bool) or not isinstance(rep, int) or rep < 1):
+            raise ConfigError("rep", rep, "must be a repetition number >= 1 or null")
+        if self.experiment is not None:
+            _check_experiment(self.experiment)
+
+    def as_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-def translate(container: dict, check: bool = True) -> tuple[RunConfig, dict]:
-    """Resolved bench config (plain dict) -> (hoverform RunConfig, bench keys).
+def _check_experiment(exp) -> None:
+    if not isinstance(exp, dict):
+        raise ConfigError("experiment", exp, "must be a mapping {name, description, studies}")
+    unknown = sorted(set(exp) - {"name", "description", "studies", "repeat"})
+    if unknown:
+        raise ConfigError(f"experiment.{unknown[0]}", exp[unknown[0]], "unknown field (name, description, studies, repeat)")
+    _repeat(exp.get("repeat"))
+    studies = exp.get("studies") or {}
+    if not isinstance(studies, dict):
+        raise ConfigError("experiment.studies", studies, "must be a mapping {study: {key: values}}")
+    for name, params in studies.items():
+        if params is not None and not isinstance(params, dict):
+            raise ConfigError(f"experiment.studies.{name}", params, "must be a mapping {key: values}")
+
+
+def check_bench(bench: dict) -> BenchConfig:
+    """The bench-only keys of a resolved config (a null is the default, but seed's null
+    means unseeded) as a BenchConfig; ConfigError names the key."""
+    given = {k: v for k, v in bench.items() if v is not None or k == "seed"}
+    return BenchConfig(**given)
+
+
+def translate(container: dict, check: bool = True) -> tuple[RunConfig, BenchConfig]:
+    """Resolved bench config (plain dict) -> (hoverform RunConfig, BenchConfig).
 
     Raises ConfigError (one line, naming the field) for anything invalid,
     including a solver plug-in that is unknown or not installed here, or one of
@@ -131,7 +152,7 @@ def translate(container: dict, check: bool = True) -> tuple[RunConfig, dict]:
     cfg = from_dict(run)
     from hoverform import validate
 
-    if check and bench["task"] == "run":
+    if check and bench.task == "run":
         validate(cfg)    # path, formation, references, gains, solver plug-in and its options
     return cfg, bench
 
@@ -145,9 +166,9 @@ def _repeat(value) -> int:
     return value
 
 
-def run_id(cfg: RunConfig, bench: dict) -> str:
+def run_id(cfg: RunConfig, bench: BenchConfig) -> str:
     """Hash of everything that determines a job's result."""
-    return records.config_hash({"run": to_dict(cfg), "task": bench["task"], "seed": bench.get("seed")})
+    return records.config_hash({"run": to_dict(cfg), "task": bench.task, "seed": bench.seed})
 
 
 def one_line(exc: BaseException, limit: int = 400) -> str:

@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 from bench import records
 from bench.progress import Fanout, Progress
 from bench.plan import _label
-from bench.config import ENV_N_JOBS, ENV_PARALLEL, one_line, run_id, translate
+from bench.config import ENV_N_JOBS, ENV_PARALLEL, BenchConfig, one_line, run_id, translate
 from hoverform.config import RunConfig
 
 # --------------------------------------------------------------------------- the job
@@ -35,17 +35,17 @@ def _rerun_observer(path: Path, viewer: bool):
 
 def _identity(cfg: RunConfig, bench: dict, rid: str) -> dict:
     m = cfg.mpc
-    exp = bench.get("experiment") or {}
+    exp = bench.experiment or {}
     return {
-        "schema_version": records.SCHEMA_VERSION, "run_id": rid, "task": bench["task"],
-        "study": bench.get("study"), "experiment": exp.get("name"), "rep": bench.get("rep"),
+        "schema_version": records.SCHEMA_VERSION, "run_id": rid, "task": bench.task,
+        "study": bench.study, "experiment": exp.get("name"), "rep": bench.rep,
         "scenario": cfg.scenario.name, "solver": cfg.solver.id,
         "formulation": m.formulation, "decomposition": m.decomposition, "nodes": m.nodes,
         "n_points": m.n_points, "horizon_m": float(m.horizon), "sample_time_s": float(m.sample_time),
         "offset": cfg.reference.offset, "warm_start": m.warm_start,
         "velocity_updater": cfg.velocity_updater.enabled, "vehicle": cfg.vehicle.name,
         "formation_kind": cfg.formation.kind, "formation_size": cfg.formation.size,
-        "n_vehicles": cfg.formation.size + 1, "max_steps": cfg.max_steps, "seed": bench.get("seed"),
+        "n_vehicles": cfg.formation.size + 1, "max_steps": cfg.max_steps, "seed": bench.seed,
         "mpc_name": m.name, "updater_name": cfg.velocity_updater.name,
         "mass_scale": float(cfg.plant.mass_scale), "drag_scale": float(cfg.plant.drag_scale),
         "position_noise_m": float(cfg.plant.position_noise),
@@ -85,7 +85,7 @@ def _status(summary: dict) -> tuple[str, str | None]:
 
 def _code_to_match(bench: dict) -> str | None:
     """The code hash a record must have to be reused: this source's, or None (any) with reuse=stale."""
-    return None if bench.get("reuse") == "stale" else records.code_hash()
+    return None if bench.reuse == "stale" else records.code_hash()
 
 
 def job(cfg: DictConfig) -> dict:
@@ -114,14 +114,14 @@ def job(cfg: DictConfig) -> dict:
         rid, bad = run_id(run_cfg, bench), None
     except Exception as exc:  # noqa: BLE001 - validated before launch; recorded if it happens anyway
         run_cfg, bad = RunConfig(), exc
-        bench = {"task": "run", "viewer": False, "redo": True, "retry_failed": False, "reuse": "current",
-                 "log_rerun": False, "seed": None, "study": container.get("study"), "experiment": None}
+        study = container.get("study")
+        bench = BenchConfig(redo=True, log_rerun=False, seed=None, study=study if isinstance(study, str) else None)
         rid = records.config_hash(container)
     name = job_dir.name if sweep else str(job_dir)
 
     code = records.code_hash()
-    state = "missing" if bench["redo"] else records.resume_state(
-        job_dir, rid, accept_failed=not bench["retry_failed"], code=_code_to_match(bench))
+    state = "missing" if bench.redo else records.resume_state(
+        job_dir, rid, accept_failed=not bench.retry_failed, code=_code_to_match(bench))
     if state == "complete":
         kept = records.read_result(job_dir).get("code_hash")
         out.write(f"{prefix}  complete ({rid}), skipped"
@@ -140,7 +140,7 @@ def job(cfg: DictConfig) -> dict:
     for stale in (records.RESULT_FILE, records.STEPS_FILE, records.RRD_FILE, records.TRACEBACK_FILE):
         (job_dir / stale).unlink(missing_ok=True)
 
-    seed = bench.get("seed")
+    seed = bench.seed
     if seed is not None:
         random.seed(seed)
         np.random.seed(seed % 2**32)
@@ -159,7 +159,7 @@ def job(cfg: DictConfig) -> dict:
         records.write_config(job_dir, OmegaConf.to_yaml(OmegaConf.create(container)))
         if bad is not None:
             raise bad
-        if bench["task"] == "size":
+        if bench.task == "size":
             from hoverform.run import nlp_sizes
 
             sizes = nlp_sizes(run_cfg)
@@ -171,7 +171,7 @@ def job(cfg: DictConfig) -> dict:
             from hoverform.result import STEP_COLUMNS
             from hoverform.run import run
 
-            rerun = _rerun_observer(job_dir / records.RRD_FILE, bench["viewer"]) if bench["log_rerun"] else None
+            rerun = _rerun_observer(job_dir / records.RRD_FILE, bench.viewer) if bench.log_rerun else None
             fan = _Ended(Fanout(progress, rerun))
             # steps.parquet is streamed in row groups (memory flat in the steps), in place once the run ends
             result = run(run_cfg, observer=fan, seed=seed, sink=records.StepsWriter(job_dir, STEP_COLUMNS))

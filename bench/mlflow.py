@@ -681,8 +681,8 @@ class MLflowCallback(_callback_base()):
                 cfg, bench = bench_config.translate(task)
                 rid = bench_config.run_id(cfg, bench)
             except Exception:  # noqa: BLE001 - the job records it as failed; same id as bench.job.job
-                bench, rid = {"redo": True, "retry_failed": False}, records.config_hash(task)
-            if not bench["redo"] and records.is_complete(job_dir, rid, accept_failed=not bench["retry_failed"]):
+                bench, rid = bench_config.BenchConfig(redo=True), records.config_hash(task)
+            if not bench.redo and records.is_complete(job_dir, rid, accept_failed=not bench.retry_failed):
                 return          # bench.job.job skips it: on_job_end imports it if it is not in the store
             exp_id = self._exp_id(config)
             key = job_key(job_dir, rid)

@@ -41,8 +41,10 @@ def test_default_config_is_hoverforms_defaults():
     assert (s.name, s.max_iter, s.tol, s.max_failures) == (r.name, r.max_iter, r.tol, r.max_failures)
     # conf spells out the (empty) raw IPOPT options; the plug-in sees the same thing
     assert Ipopt(s).nlpsol_options() == Ipopt(r).nlpsol_options()
-    assert bench == {"task": "run", "viewer": False, "redo": False, "retry_failed": False, "reuse": "current",
-                     "log_rerun": True, "seed": 0, "study": None, "experiment": None, "rep": None}
+    assert bench == bench_config.BenchConfig() and bench.as_dict() == {
+        "task": "run", "viewer": False, "redo": False, "retry_failed": False, "reuse": "current",
+        "log_rerun": True, "seed": 0, "study": None, "experiment": None, "rep": None}
+    assert set(bench.as_dict()) == set(bench_config.BENCH_KEYS)
 
 
 def test_mpc_thesis_is_table_4_2():
@@ -81,7 +83,7 @@ def test_solver_group_and_field_overrides():
     assert cfg.reference.offset == "exact" and not cfg.velocity_updater.enabled
     assert cfg.vehicle.m == 6.0 and cfg.scenario.radius == 3.0
     assert (cfg.formation.kind, cfg.formation.size) == ("line", 8)
-    assert bench_config.translate(composed("task=size", "seed=7"))[1]["task"] == "size"
+    assert bench_config.translate(composed("task=size", "seed=7"))[1].task == "size"
 
 
 @pytest.mark.parametrize("override, field", [
