@@ -179,10 +179,12 @@ class Path:
             else:
                 ts, centre = _arc_candidates(p, x0, y0, psi0, kappa, lo, hi, self.tol)
             for t, c in zip(ts, centre):
-                x, y, psi = advance(x0, y0, psi0, kappa, np.nan_to_num(t))
+                missing = np.isnan(t)           # a candidate outside [lo, hi] (t is never inf)
+                t0 = np.where(missing, 0.0, t)
+                x, y, psi = advance(x0, y0, psi0, kappa, t0)
                 ex, ey = p[:, 0] - x, p[:, 1] - y
-                all_s.append(np.minimum(s0 + np.nan_to_num(t), self.length))
-                all_dist.append(np.where(np.isnan(t) | empty, np.inf, np.hypot(ex, ey)))
+                all_s.append(np.minimum(s0 + t0, self.length))
+                all_dist.append(np.where(missing | empty, np.inf, np.hypot(ex, ey)))
                 all_slip.append(np.abs(ex * np.cos(psi) + ey * np.sin(psi)))
                 all_centre.append(c & ~empty)
         return tuple(np.stack(a, 1) for a in (all_s, all_dist, all_slip, all_centre))
