@@ -678,7 +678,7 @@ class MLflowCallback(_callback_base()):
 
             job_dir, sweep_dir, task, overrides = self._job(config)
             try:
-                cfg, bench = bench_config.translate(task)
+                cfg, bench = bench_config.translate(task, check=False)     # validated before launch
                 rid = bench_config.run_id(cfg, bench)
             except Exception:  # noqa: BLE001 - the job records it as failed; same id as bench.job.job
                 bench, rid = bench_config.BenchConfig(redo=True), records.config_hash(task)
