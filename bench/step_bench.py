@@ -20,6 +20,11 @@ and replays the same OCPs through
   its input-move penalty K_U |dU|^2, IPOPT), summed over craft
   (``pip install -e ".[bench]"``; reported as not installed otherwise).
 
+A second table measures the floor's alternatives per QP on the same QPs:
+``daqp.solve`` as our loop calls it and DAQP's own clocks, DAQP's workspace API
+(``daqp.Model.update`` + ``solve``), ``daqp.solve`` on two threads, and the
+batched NumPy solves that eliminating the states ourselves would cost.
+
 Every row gives median and max per step, its ratio to our controller step
 (median over median) and what it solved (status, failures). The closed loop's
 own row gives its status and max formation error: a time without its
@@ -112,6 +117,89 @@ def floor(su, calls: list, replay: int) -> dict:
             bad += flag != 1
         per_step.append(total)
     return {"per_step": per_step, "note": f"{len(per_step)} steps, {bad} QPs not solved"}
+
+
+def _qp_data(su, calls: list, replay: int):
+    """(rti, per recorded step: (q, J, bl, bu)) of our RTI's QPs at the recorded points."""
+    from hoverform.solvers import make
+
+    rti = make(su.cfg.solver)
+    rti.build(su.controller.ocp.nlp)
+    out = []
+    for p, x0 in calls[1:replay + 1]:
+        X, P = x0.reshape(rti.n, rti.nz), p.reshape(rti.n, rti.np_)
+        g, J, grad, _ = rti.linearise(X, P)
+        at = np.concatenate([X, g], axis=1)
+        out.append((grad, np.ascontiguousarray(J), rti.qp.clip(rti.lo[None, :] - at), rti.qp.clip(rti.hi[None, :] - at)))
+    return rti, out
+
+
+def qp_variants(su, calls: list, replay: int, craft: int) -> dict:
+    """Per QP (us): DAQP called as our loop calls it, its own clocks, its workspace API
+    (daqp.Model.update + solve), two threads, and the condensing a batched NumPy
+    elimination of the states would need (np.linalg.solve on the stacked Jacobians)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import daqp
+
+    from hoverform.ocp.spatial import NZ
+    from hoverform.spatial import N_XI
+
+    rti, data = _qp_data(su, calls, replay)
+    H, sense, k = rti.qp.H, rti.qp.sense, min(craft, rti.n)
+    rows = {}
+
+    def each(fn):
+        times = []
+        for q, J, bl, bu in data:
+            t0 = time.perf_counter()
+            fn(q, J, bl, bu)
+            times.append((time.perf_counter() - t0) / k)
+        return times
+
+    clocks = []
+
+    def plain(q, J, bl, bu):
+        for i in range(k):
+            _, _, _, info = daqp.solve(H, q[i], J[i], bu[i], bl[i], sense)
+            clocks.append(info["setup_time"] + info["solve_time"])
+    rows["daqp.solve from Python (cold)"] = {"per_qp": each(plain), "note": "wall per QP"}
+    rows["  its own clocks (setup + solve)"] = {"per_qp": clocks, "note": "DAQP's info"}
+    q0, J0, bl0, bu0 = data[0]
+    models = []
+    for i in range(k):
+        m = daqp.Model()
+        m.setup(H, q0[i], J0[i], bu0[i], bl0[i], sense)
+        models.append(m)
+
+    def workspace(q, J, bl, bu):
+        for i in range(k):
+            models[i].update(f=q[i], A=J[i], bupper=bu[i], blower=bl[i])
+            models[i].solve()
+    rows["daqp.Model update(A) + solve"] = {"per_qp": each(workspace), "note": "the workspace API, warm"}
+    with ThreadPoolExecutor(2) as ex:
+        def threads(q, J, bl, bu):
+            list(ex.map(lambda i: daqp.solve(H, q[i], J[i], bu[i], bl[i], sense), range(k)))
+        rows["daqp.solve on 2 threads"] = {"per_qp": each(threads), "note": "daqp.solve holds the GIL"}
+    N = rti.nz // NZ
+    state = np.array([c % NZ < N_XI for c in range(rti.nz)])
+    eq = np.flatnonzero(sense[rti.nz:] == 5)
+
+    def condense(q, J, bl, bu):
+        Jx, Ju = J[:k][:, eq][:, :, state], J[:k][:, eq][:, :, ~state]
+        np.linalg.solve(Jx, np.concatenate([Ju, bl[:k, rti.nz + eq, None]], axis=2))
+    rows["NumPy condensing: the states' solves"] = {
+        "per_qp": each(condense), "note": f"{state.sum()} x {state.sum()} per block, {N * 2 + 1} right sides, batched"}
+    return {"rows": rows, "note": f"{len(data)} steps x {k} of {rti.n} blocks"}
+
+
+def qp_table(res: dict) -> str:
+    lines = [f"QP back-end alternatives on the same QPs ({res['note']}):", "",
+             "| what | median (us) | max (us) | notes |", "|---|---|---|---|"]
+    for name, row in res["rows"].items():
+        med, mx = _stats(row["per_qp"])
+        lines.append(f"| {name} | {med * 1e6:.1f} | {mx * 1e6:.1f} | {row['note']} |")
+    return "\n".join(lines)
 
 
 def _blocks(su):
@@ -238,6 +326,7 @@ def run_case(case: str, steps: int, replay: int, craft: int) -> dict:
     out["rows"]["floor: DAQP on the same QPs"] = floor(su, calls, replay)
     out["rows"]["CasADi sqpmethod+qrqp per craft (SX)"] = sqpmethod(su, calls, min(replay, 20), craft)
     out["rows"]["do-mpc make_step per craft"] = dompc(su, calls, min(replay, 20), craft)
+    out["qp"] = qp_variants(su, calls, min(replay, 20), max(craft, 64))
     return out
 
 
@@ -278,7 +367,7 @@ def main(argv=None) -> int:
     for c in cases:
         res = run_case(c, args.steps, args.replay, args.craft)
         results.append(res)
-        print(table(res) + "\n", flush=True)
+        print(table(res) + "\n\n" + qp_table(res["qp"]) + "\n", flush=True)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, default=float)

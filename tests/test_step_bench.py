@@ -16,6 +16,11 @@ def test_a_short_run_reports_every_row_with_its_accuracy():
     assert "measured on 2 of 4 craft and scaled" in rows["CasADi sqpmethod+qrqp per craft (SX)"]["note"]
     text = step_bench.table(res)
     assert "max formation error" in text and "| floor: DAQP on the same QPs |" in text
+    qp = res["qp"]["rows"]      # the floor's alternatives, measured on the same QPs
+    assert set(qp) == {"daqp.solve from Python (cold)", "  its own clocks (setup + solve)", "daqp.Model update(A) + solve",
+                       "daqp.solve on 2 threads", "NumPy condensing: the states' solves"}
+    assert all(len(r["per_qp"]) >= 2 for r in qp.values())
+    assert "| daqp.Model update(A) + solve |" in step_bench.qp_table(res["qp"])
 
 
 @pytest.mark.parametrize("argv, why", [(["--cases", "huge"], "unknown case 'huge'"),
