@@ -284,7 +284,9 @@ def dompc(su, calls: list, replay: int, craft: int) -> dict:
             return tvp
 
         m.set_tvp_fun(tvp_fun)
-        m.setup()
+        with warnings.catch_warnings():   # do-mpc's setup calls numpy on CasADi symbols (CasADi >= 3.8 warns)
+            warnings.filterwarnings("ignore", category=FutureWarning, module="casadi")
+            m.setup()
         return m
 
     t0 = time.perf_counter()

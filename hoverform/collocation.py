@@ -192,6 +192,12 @@ class Collocation:
         object.__setattr__(self, "weights", w)
         object.__setattr__(self, "D", D)
 
+    @functools.cached_property
+    def _barycentric(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lambda_j, for each j the indices k != j in order): interpolation_matrix's constants."""
+        n = self.n
+        return barycentric_weights(self.tau), np.array([[k for k in range(n) if k != j] for j in range(n)])
+
     @property
     def n(self) -> int:
         """Number of nodes N."""
@@ -237,11 +243,9 @@ class Collocation:
             raise ArgumentError("tau_new", t.shape, "must be a scalar or a 1-D array of points")
         if not np.all(np.isfinite(t)):
             raise ArgumentError("tau_new", tau_new, "must be finite")
-        lam = barycentric_weights(self.tau)
+        lam, others = self._barycentric
         diff = t[:, None] - self.tau[None, :]
-        B = np.empty((t.shape[0], self.n))
-        for j in range(self.n):
-            B[:, j] = lam[j] * np.prod(np.delete(diff, j, axis=1), axis=1)
+        B = lam * np.prod(diff[:, others], axis=2)      # (M, N): prod over k != j, in order
         hit = diff == 0.0
         rows = hit.any(axis=1)
         B[rows] = hit[rows].astype(float)

@@ -20,6 +20,7 @@ from .checks import check_pose, check_real
 from .errors import ArgumentError
 
 TWO_PI = 2.0 * math.pi
+_EPS = float(np.finfo(float).eps)   # numpy.sinc's stand-in for 0
 WORDS = ("LSL", "RSR", "LSR", "RSL", "LRL", "RLR")
 ANGLE_SNAP = 1e-10
 """rad: a turn within this of 0 or 2 pi (rounding) is a zero turn."""
@@ -54,6 +55,13 @@ def wrap_angle(a):
     return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), TWO_PI)
 
 
+def _sinc(u):
+    """sin(pi u) / (pi u), 1 at 0: numpy.sinc for float64, without its per-call dtype look-up."""
+    x = math.pi * np.asanyarray(u, dtype=float)
+    y = np.where(x, x, _EPS)
+    return np.sin(y) / y
+
+
 def advance(x, y, heading, curvature, length):
     """Pose (x, y, heading) after ``length`` m at constant ``curvature`` (1/m).
 
@@ -61,7 +69,7 @@ def advance(x, y, heading, curvature, length):
     (chord form, no division by the curvature); broadcasts over arrays.
     """
     half_turn = 0.5 * curvature * length
-    chord = length * np.sinc(half_turn / math.pi)  # sinc(u) = sin(pi u)/(pi u)
+    chord = length * _sinc(half_turn / math.pi)
     mid = heading + half_turn
     return x + chord * np.cos(mid), y + chord * np.sin(mid), heading + 2.0 * half_turn
 

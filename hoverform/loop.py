@@ -48,6 +48,7 @@ class Measured:
     meas: np.ndarray         # (n, 6) as measured (noisy x, y)
     s: np.ndarray            # measured arc lengths (n,)
     d: np.ndarray            # measured lateral offsets (n,)
+    e_psi: np.ndarray | None = None   # heading error psi - psi_r(s) (n,), rad: set once the events have acted
 
     @property
     def s_c(self) -> float:
@@ -118,7 +119,7 @@ class ClosedLoop:
         true_xy = m.state[:, :2]
         E = updater.ekc(true_xy, su.offsets)
         verr = metrics.vector_error(true_xy, psi_c, su.offsets)
-        e_psi = wrap_angle(m.state[:, 2] - su.path.heading(m.s))
+        e_psi = m.e_psi
         if self.noisy:       # the updater sees what the controller sees
             pm = m.meas[:, :2]
             tr = su.path.project(true_xy, m.s, self.window)
@@ -148,7 +149,7 @@ class ClosedLoop:
                 events.append({"step": m.step, "t": m.t, "kind": "off", "craft": -1,
                                "detail": f"E_m = {err.safety:.3f} m >= t1"})
             return updater.OFF, None, braking(m.state, self.cfg.vehicle)
-        coords = np.stack([m.s, m.d, wrap_angle(m.state[:, 2] - self.su.path.heading(m.s))], axis=1)
+        coords = np.stack([m.s, m.d, m.e_psi], axis=1)
         ctrl = self.su.controller
         if m.step == 0:     # the first plan is computed before the start, as on a real craft
             t0 = time.perf_counter()
@@ -188,6 +189,7 @@ class ClosedLoop:
         t_step0 = time.perf_counter()
         m = self.measure(step)
         events = self.fire_events(m)
+        m.e_psi = wrap_angle(m.state[:, 2] - self.su.path.heading(m.s))
         psi_c = float(self.su.path.heading(m.s_c))
         err, true_coords = self.errors(m, psi_c)
         u_r = self.su.refs.u_r_at(self.su.refs.slot_s_at(m.s_c)[:, None])[:, 0]    # each slot's speed
@@ -285,8 +287,8 @@ def run_info(su) -> dict:
 def _step_data(su, m: Measured, coords, inputs, u_r, factor, err: Errors, plan: Plan | None, mode: str,
                events: list) -> StepData:
     s = coords[:, 0]
-    d_ref = su.refs.d_ref_at(s[:, None])[:, 0]
-    lat = coords[:, 1] - su.refs.d_exact_at(s[:, None])[:, 0]
+    d_ref, d_exact = su.refs.tables_at(s[:, None], "d_ref", "d_exact")
+    d_ref, lat = d_ref[:, 0], coords[:, 1] - d_exact[:, 0]
     N = su.cfg.mpc.n_points
     return StepData(
         step=m.step, t=m.t, s_c=m.s_c, state=m.state.copy(), path_coords=coords, inputs=inputs,

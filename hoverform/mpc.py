@@ -184,9 +184,8 @@ class SpatialMPC(_MPC):
         t_start = time.perf_counter()
         H, coll = self.mpc.horizon, self.ocp.coll
         s_nodes = np.minimum(coords[:, :1] + (coll.tau + 1.0) * H / 2.0, self.s_max)
-        kap = self.refs.kappa_at(s_nodes)
+        kap, dref = self.refs.tables_at(s_nodes, "kappa", "d_ref")
         xi0, self.stalled = self.initial_xi(state, coords, kap[:, 0])
-        dref = self.refs.d_ref_at(s_nodes)
         # speeds are read along each slot's own horizon (see References.slot_s_at)
         s_slot = self.refs.slot_s_at(coords[0, 0])[:, None] + (s_nodes - coords[:, :1])
         uref = self.refs.u_r_at(s_slot) * factor[:, None]

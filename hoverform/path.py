@@ -162,32 +162,36 @@ class Path:
 
     def _candidates(self, p, lo_s, hi_s):
         """Nearest-point candidates of points p (n, 2) on every segment
-        restricted to [lo_s, hi_s] (n,), as arrays (n, m): arc length s,
+        restricted to [lo_s, hi_s] (n,), as arrays (m, n), one row per candidate: arc length s,
         distance, slip (|along-track offset| of p from the candidate, 0 at a
         true foot point) and at_centre (p at the centre of the candidate's arc)."""
-        all_s, all_dist, all_slip, all_centre = [], [], [], []
-        for i, (s0, length, kappa) in enumerate(zip(self.switch_points[:-1], self._lengths, self._kappa)):
-            lo = np.clip(lo_s - s0, 0.0, length)
-            hi = np.clip(hi_s - s0, 0.0, length)
-            empty = (lo_s - s0 > length) | (hi_s - s0 < 0.0)
-            if empty.all() and all_s:     # no point searches this segment (windowed tracking)
-                continue
+        s0s, lengths = self.switch_points[:-1], self._lengths
+        empties = (lo_s[:, None] - s0s > lengths) | (hi_s[:, None] - s0s < 0.0)     # (n, segments)
+        # a segment no point searches (windowed tracking) gives no candidate; one is kept if all are
+        searched = np.flatnonzero(~empties.all(axis=0)) if not empties.all() else np.arange(1)
+        ts, centres, seg = [], [], []      # per candidate: local arc length, at_centre, segment
+        for i in searched:
+            s0, length, kappa = s0s[i], lengths[i], self._kappa[i]
+            lo = np.minimum(np.maximum(lo_s - s0, 0.0), length)
+            hi = np.minimum(np.maximum(hi_s - s0, 0.0), length)
             x0, y0, psi0 = self._x0[i], self._y0[i], self._psi0[i]
             if kappa == 0.0:
                 along = (p[:, 0] - x0) * math.cos(psi0) + (p[:, 1] - y0) * math.sin(psi0)
-                ts, centre = [np.clip(along, lo, hi)], [np.zeros(len(p), bool)]
+                t, c = [np.minimum(np.maximum(along, lo), hi)], [np.zeros(len(p), bool)]
             else:
-                ts, centre = _arc_candidates(p, x0, y0, psi0, kappa, lo, hi, self.tol)
-            for t, c in zip(ts, centre):
-                missing = np.isnan(t)           # a candidate outside [lo, hi] (t is never inf)
-                t0 = np.where(missing, 0.0, t)
-                x, y, psi = advance(x0, y0, psi0, kappa, t0)
-                ex, ey = p[:, 0] - x, p[:, 1] - y
-                all_s.append(np.minimum(s0 + t0, self.length))
-                all_dist.append(np.where(missing | empty, np.inf, np.hypot(ex, ey)))
-                all_slip.append(np.abs(ex * np.cos(psi) + ey * np.sin(psi)))
-                all_centre.append(c & ~empty)
-        return tuple(np.stack(a, 1) for a in (all_s, all_dist, all_slip, all_centre))
+                t, c = _arc_candidates(p, x0, y0, psi0, kappa, lo, hi, self.tol)
+            ts += t
+            centres += c
+            seg += [i] * len(t)
+        seg = np.array(seg)
+        t, empty = np.stack(ts), empties.T[seg]      # (m, n): one row per candidate
+        missing = np.isnan(t)                        # a candidate outside [lo, hi] (t is never inf)
+        t = np.where(missing, 0.0, t)
+        col = lambda a: a[seg, None]  # noqa: E731 - a segment's constant down its candidates' rows
+        x, y, psi = advance(col(self._x0), col(self._y0), col(self._psi0), col(self._kappa), t)
+        ex, ey = p[:, 0] - x, p[:, 1] - y
+        return (np.minimum(col(s0s) + t, self.length), np.where(missing | empty, np.inf, np.hypot(ex, ey)),
+                np.abs(ex * np.cos(psi) + ey * np.sin(psi)), np.stack(centres) & ~empty)
 
     def _distance_rises(self, p, s_a, s_b, level):
         """True where the distance to p exceeds ``level`` somewhere strictly
@@ -208,18 +212,17 @@ class Path:
         distance rises by more than tol between them.
         """
         s_all, dist_all, slip_all, centre_all = self._candidates(p, lo_s, hi_s)
-        rows = np.arange(len(p))
-        dist = np.min(dist_all, axis=1)
-        near = dist_all <= (dist + self.tol)[:, None]
-        best = np.argmin(np.where(near, slip_all, np.inf), axis=1)
-        s = s_all[rows, best]
+        dist = np.min(dist_all, axis=0)
+        near = dist_all <= dist + self.tol
+        best = np.argmin(np.where(near, slip_all, np.inf), axis=0)
+        s = s_all[best, np.arange(len(p))]
         status = np.full(len(p), OK)
-        status[np.any(near & centre_all, axis=1)] = NOT_UNIQUE
-        far_apart = near & (np.abs(s_all - s[:, None]) > self.tol)
-        for j in range(s_all.shape[1]):
-            check = np.flatnonzero(far_apart[:, j] & (status == OK))
+        status[np.any(near & centre_all, axis=0)] = NOT_UNIQUE
+        far_apart = near & (np.abs(s_all - s) > self.tol)
+        for j in np.flatnonzero(far_apart.any(axis=1)):   # candidates that are a second near point
+            check = np.flatnonzero(far_apart[j] & (status == OK))
             if check.size:
-                rises = self._distance_rises(p[check], s[check], s_all[check, j], dist[check] + self.tol)
+                rises = self._distance_rises(p[check], s[check], s_all[j, check], dist[check] + self.tol)
                 status[check[rises]] = NOT_UNIQUE
         x, y, psi = self.pose(s)
         ex, ey = p[:, 0] - x, p[:, 1] - y

@@ -235,12 +235,12 @@ class References:
         return u_c * g
 
     # -- look-up -------------------------------------------------------------------
-    def _lookup(self, table: np.ndarray, s: np.ndarray, craft: np.ndarray | None = None) -> np.ndarray:
-        """Per-craft tables linearly interpolated at own arc lengths s (n_craft, ...), held
-        constant past their ends. The node below s is the uniform one below it plus the
-        breaks before it (``_tabulate``): found without a search per craft."""
+    def _weights(self, s, craft: np.ndarray | None = None):
+        """(row, node, fraction) of a look-up at own arc lengths s (n_craft, ...), the same for
+        every table: held constant past the tables' ends. The node below s is the uniform one
+        below it plus the breaks before it (``_tabulate``): found without a search per craft."""
         s = np.asarray(s, float)
-        rows = np.arange(table.shape[0]) if craft is None else np.asarray(craft)
+        rows = np.arange(self.nodes.shape[0]) if craft is None else np.asarray(craft)
         shape = (-1,) + (1,) * (s.ndim - 1)
         lo, r = self.s_lo[rows].reshape(shape), rows.reshape(shape)
         x = np.clip(s, lo, lo + self.grid * (self.M - 1))
@@ -251,7 +251,22 @@ class References:
         x0, x1 = self.nodes[r, j], self.nodes[r, j + 1]
         dx = x1 - x0
         f = np.where(dx > 0.0, (x - x0) / np.where(dx > 0.0, dx, 1.0), 0.0)
+        return r, j, f
+
+    @staticmethod
+    def _interpolate(table: np.ndarray, weights) -> np.ndarray:
+        r, j, f = weights
         return table[r, j] * (1.0 - f) + table[r, j + 1] * f
+
+    def _lookup(self, table: np.ndarray, s: np.ndarray, craft: np.ndarray | None = None) -> np.ndarray:
+        """Per-craft ``table`` linearly interpolated at own arc lengths s (n_craft, ...)."""
+        return self._interpolate(table, self._weights(s, craft))
+
+    def tables_at(self, s, *names: str, craft=None) -> tuple[np.ndarray, ...]:
+        """Several tables (``d_ref``, ``d_exact``, ``u_r``, ``kappa``) at the same own arc
+        lengths s, found once: the same values as their ``*_at`` methods."""
+        w = self._weights(s, craft)
+        return tuple(self._interpolate(getattr(self, name), w) for name in names)
 
     def d_ref_at(self, s, craft=None):
         """Reference lateral offset (m, + left) of each craft at its own arc lengths s."""

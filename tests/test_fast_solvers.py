@@ -16,7 +16,7 @@ from hoverform.vehicle import VehicleParams
 VP = VehicleParams()
 RTI = ["rti_daqp", "rti", "rti_osqp", "rti_qpsolvers", "rti_cvxpy"]
 # QP accuracy for the comparison with IPOPT (the run defaults of ADMM are looser)
-TIGHT = {"rti_osqp": {"osqp": {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 200000, "polish": True}}}
+TIGHT = {"rti_osqp": {"osqp": {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 200000, "polishing": True}}}
 
 
 def _problem(n_craft=2, N=5):

@@ -32,6 +32,20 @@ def test_virtual_vehicle_is_on_the_path(refs):
     assert np.allclose(refs.d_exact_at(s[None], [0]), 0.0)
 
 
+def test_tables_at_one_look_up_gives_each_tables_own_values(refs):
+    """tables_at finds the nodes once for several tables: the values of the single look-ups,
+    past the tables' ends too, on a (craft, nodes) grid and for a subset of craft."""
+    rng = np.random.default_rng(3)
+    s = rng.uniform(-1.0, 12.0, (4, 7))
+    kap, dref, ur, dex = refs.tables_at(s, "kappa", "d_ref", "u_r", "d_exact")
+    np.testing.assert_array_equal(kap, refs.kappa_at(s))
+    np.testing.assert_array_equal(dref, refs.d_ref_at(s))
+    np.testing.assert_array_equal(ur, refs.u_r_at(s))
+    np.testing.assert_array_equal(dex, refs.d_exact_at(s))
+    (sub,) = refs.tables_at(s[[2, 0]], "u_r", craft=[2, 0])
+    np.testing.assert_array_equal(sub, refs.u_r_at(s)[[2, 0]])
+
+
 def test_member_offsets_on_straights_and_arcs(refs):
     """On the middle straight each member sits at its lateral offset b; on an arc
     a member at (a, b) is at R - sqrt((R - b)^2 + a^2) (left turn, rigid sweep)."""

@@ -79,7 +79,8 @@ class QpBackend(ABC):
         """Solve the step's n QPs (q (n, nz), bl and bu (n, nz + ng), J as ``dense`` says)."""
 
     def clip(self, b: np.ndarray) -> np.ndarray:
-        return np.clip(b, -self.inf, self.inf)
+        """Bounds with every infinite one at +-inf (as np.clip, without its wrapper's cost)."""
+        return np.minimum(np.maximum(b, -self.inf), self.inf)
 
 
 class Daqp(QpBackend):
@@ -178,7 +179,7 @@ class Osqp(QpBackend):
         A.data = self.A_data.copy()
         A.data[self.slot] = 1.0
         settings = {"verbose": False, "eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 20000,
-                    "polish": False, "warm_starting": True, "adaptive_rho": True}
+                    "polishing": False, "warm_starting": True, "adaptive_rho": True}
         settings.update(self.options.osqp)
         self.qp = osqp.OSQP()
         self.qp.setup(sp.triu(to_csc(H), format="csc"), np.zeros(nx), A, -np.ones(A.shape[0]),
