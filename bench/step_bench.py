@@ -93,45 +93,33 @@ def _stats(per_step: list) -> tuple[float, float]:
 
 
 def floor(su, calls: list, replay: int) -> dict:
-    """DAQP's own clocks on the QPs of our RTI at the recorded points (summed over craft)."""
-    import daqp
-
-    from hoverform.solvers import make
-
-    rti = make(su.cfg.solver)
-    rti.build(su.controller.ocp.nlp)
-    qp = rti.qp
+    """DAQP's own clocks on the QPs of our RTI at the recorded points (summed over craft): our
+    back end itself, warm-started as in the loop, its clocks read from the QpResult."""
+    rti = _rti(su)
     per_step, bad = [], 0
-    for p, x0 in calls[1:replay + 1]:           # calls[0]: the untimed first plan
-        X = x0.reshape(rti.n, rti.nz)
-        P = p.reshape(rti.n, rti.np_)
-        g, J, grad, _ = rti.linearise(X, P)
-        at = np.concatenate([X, g], axis=1)
-        bl, bu = qp.clip(rti.lo[None, :] - at), qp.clip(rti.hi[None, :] - at)
-        total = 0.0
-        for i in range(rti.n):
-            kw = {"dual_start": qp.lam[i]} if qp.lam[i] is not None else {}
-            _, _, flag, info = daqp.solve(qp.H, grad[i], np.ascontiguousarray(J[i]), bu[i], bl[i], qp.sense, **kw)
-            total += float(info.get("setup_time", 0.0)) + float(info.get("solve_time", 0.0))
-            qp.lam[i] = np.asarray(info["lam"]) if flag == 1 else None
-            bad += flag != 1
-        per_step.append(total)
+    for q, J, bl, bu in _qps(rti, calls, replay):
+        res = rti.qp.solve(q, J, bl, bu)
+        per_step.append(res.clock)
+        bad += int(np.isnan(res.dz).any(axis=1).sum())
     return {"per_step": per_step, "note": f"{len(per_step)} steps, {bad} QPs not solved"}
 
 
-def _qp_data(su, calls: list, replay: int):
-    """(rti, per recorded step: (q, J, bl, bu)) of our RTI's QPs at the recorded points."""
+def _rti(su):
+    """A fresh copy of our RTI (its own QP back end and warm start) on the run's NLP."""
     from hoverform.solvers import make
 
     rti = make(su.cfg.solver)
     rti.build(su.controller.ocp.nlp)
-    out = []
+    return rti
+
+
+def _qps(rti, calls: list, replay: int):
+    """Per recorded step (after the untimed first plan): the (q, J, bl, bu) of rti's QPs there."""
     for p, x0 in calls[1:replay + 1]:
         X, P = x0.reshape(rti.n, rti.nz), p.reshape(rti.n, rti.np_)
         g, J, grad, _ = rti.linearise(X, P)
         at = np.concatenate([X, g], axis=1)
-        out.append((grad, np.ascontiguousarray(J), rti.qp.clip(rti.lo[None, :] - at), rti.qp.clip(rti.hi[None, :] - at)))
-    return rti, out
+        yield grad, np.ascontiguousarray(J), rti.qp.clip(rti.lo[None, :] - at), rti.qp.clip(rti.hi[None, :] - at)
 
 
 def qp_variants(su, calls: list, replay: int, craft: int) -> dict:
@@ -145,7 +133,8 @@ def qp_variants(su, calls: list, replay: int, craft: int) -> dict:
     from hoverform.ocp.spatial import NZ
     from hoverform.spatial import N_XI
 
-    rti, data = _qp_data(su, calls, replay)
+    rti = _rti(su)
+    data = list(_qps(rti, calls, replay))
     H, sense, k = rti.qp.H, rti.qp.sense, min(craft, rti.n)
     rows = {}
 

@@ -13,6 +13,8 @@ def test_a_short_run_reports_every_row_with_its_accuracy():
                          "CasADi sqpmethod+qrqp per craft (SX)", "do-mpc make_step per craft"}
     assert len(rows["ours: controller step (rti_daqp)"]["per_step"]) == 5          # the first plan is untimed
     assert rows["floor: DAQP on the same QPs"]["note"] == "2 steps, 0 QPs not solved"
+    floor = rows["floor: DAQP on the same QPs"]["per_step"]      # our back end's own DAQP clocks
+    assert len(floor) == 2 and all(0 < t < 0.1 for t in floor)
     assert "measured on 2 of 4 craft and scaled" in rows["CasADi sqpmethod+qrqp per craft (SX)"]["note"]
     text = step_bench.table(res)
     assert "max formation error" in text and "| floor: DAQP on the same QPs |" in text

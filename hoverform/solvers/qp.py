@@ -57,6 +57,7 @@ class QpResult:
     status: str
     iterations: int     # the most any block took
     limit: bool = False
+    clock: float = float("nan")   # s: the back end's own clocks summed over blocks (DAQP: setup + solve)
 
 
 class QpBackend(ABC):
@@ -105,20 +106,21 @@ class Daqp(QpBackend):
     def solve(self, q, J, bl, bu):
         bl, bu = self.clip(bl), self.clip(bu)
         dz = np.empty_like(q)
-        flags, iters = [], 0
+        flags, iters, clock = [], 0, 0.0
         for i in range(len(q)):
             kw = {"dual_start": self.lam[i]} if self.lam[i] is not None else {}
             x, _, flag, info = self.daqp.solve(self.H, q[i], np.ascontiguousarray(J[i]), bu[i], bl[i],
                                                self.sense, **kw, **self.settings)
             flags.append(flag)
             iters = max(iters, int(info.get("iterations", 0)))
+            clock += info.get("setup_time", 0.0) + info.get("solve_time", 0.0)
             if flag == 1:
                 dz[i], self.lam[i] = x, np.asarray(info["lam"])
             else:
                 dz[i], self.lam[i] = np.nan, None
         bad = sorted({f for f in flags if f != 1})
         return QpResult(dz, not bad, "qp solved" if not bad else f"daqp exit flags {bad}", iters,
-                        self.ITERATION_LIMIT in flags)
+                        self.ITERATION_LIMIT in flags, float(clock))
 
 
 class Conic(QpBackend):
