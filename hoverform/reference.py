@@ -39,6 +39,7 @@ from .path import OK, Path
 
 GRID = 0.002      # m, finest table resolution along each craft's own arc length
 MAX_CELLS = 8000  # table cells per craft at most: long (scaled) paths get a coarser grid
+REFERENCE_STEP = 10  # every 10th sample of each reference path is kept for plots and logs
 
 
 def smoothstep(xk: np.ndarray, yk: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -110,25 +111,28 @@ class References:
         pos, psi = path.position(sigma), path.heading(sigma)
         self.sigma = sigma
         self.s_of_sigma = np.empty((n_craft, len(sigma)))
-        self.d_of_sigma = np.empty((n_craft, len(sigma)))
-        self.valid = np.empty((n_craft, len(sigma)), bool)
+        d_of_sigma = np.empty((n_craft, len(sigma)))       # only the tables keep it (not held: 8 B per sample)
+        valid = np.empty((n_craft, len(sigma)), bool)
         for k in range(n_craft):
             pr = path.project(pos + rotate(offsets[k], psi))
-            self.s_of_sigma[k], self.d_of_sigma[k] = pr.s, pr.d
-            self.valid[k] = pr.status == OK
+            self.s_of_sigma[k], d_of_sigma[k] = pr.s, pr.d
+            valid[k] = pr.status == OK
         start = int(np.searchsorted(sigma, profile.s_start - 1e-12))
         # V_c starts on a table point, so that every member starts exactly in its slot
         self.profile = profile = replace(profile, s_start=float(sigma[start]))
-        bad = ~self.valid[:, start:].all(axis=1)
+        bad = ~valid[:, start:].all(axis=1)
         if bad.any():
             k = int(np.argmax(bad))
             raise ArgumentError("offsets", tuple(float(v) for v in offsets[k]),
                               f"member {k}'s reference leaves the path's domain "
                               f"(too far from the path for its curvature, or past its ends)")
-        self._tabulate(sigma_knots, start)
+        self._tabulate(sigma_knots, start, d_of_sigma)
+        self._start = self.s_of_sigma[:, start].copy(), d_of_sigma[:, start].copy()
+        self._reference_sd = [(s[v][::REFERENCE_STEP].copy(), d[v][::REFERENCE_STEP].copy())   # not views
+                              for s, d, v in zip(self.s_of_sigma, d_of_sigma, valid)]
 
     # -- tables ------------------------------------------------------------------
-    def _tabulate(self, sigma_knots: np.ndarray, start: int) -> None:
+    def _tabulate(self, sigma_knots: np.ndarray, start: int, d_of_sigma: np.ndarray) -> None:
         """Every table at each craft's nodes: a uniform grid of its own arc length plus,
         twice each (the values just before and just after), its breaks: where it crosses
         V_c's switch points in time (its path kinks, u_r jumps) and its own switch points
@@ -170,7 +174,7 @@ class References:
             self.kappa[i:i + 64] = np.where(lf, path.curvature(x_in, side="left"), path.curvature(x_in))
         kappa_sig, kappa_sw = path.curvature(sig), path.curvature(sig[at_switch], side="left")   # V_c's
         for k in range(n_craft):
-            sk, dk, xk = own_s(k), self.d_of_sigma[k, start:], self.nodes[k]
+            sk, dk, xk = own_s(k), d_of_sigma[k, start:], self.nodes[k]
             knots = self._knots(sig, sk, sigma_knots)
             self._approx_knots.append((np.interp(knots, sig, sk), np.interp(knots, sig, dk)))
             if self.cfg.speed == "rigid":
@@ -310,13 +314,13 @@ class References:
 
     def start_coords(self) -> tuple[np.ndarray, np.ndarray]:
         """(s, d) of every craft at V_c's start, on its reference."""
-        i = np.searchsorted(self.sigma, self.profile.s_start)
-        return self.s_of_sigma[:, i].copy(), self.d_of_sigma[:, i].copy()
+        s, d = self._start
+        return s.copy(), d.copy()
 
-    def reference_xy(self, step: int = 10) -> list[np.ndarray]:
-        """World-frame reference path of each craft, (M, 2) each, for plots and logs."""
-        return [self.path.to_world(s[v][::step], d[v][::step])
-                for s, d, v in zip(self.s_of_sigma, self.d_of_sigma, self.valid)]
+    def reference_xy(self) -> list[np.ndarray]:
+        """World-frame reference path of each craft (every REFERENCE_STEP-th valid sample of
+        V_c's), (M, 2) each, for plots and logs."""
+        return [self.path.to_world(s, d) for s, d in self._reference_sd]
 
 
 BRAKE_SHARE = 0.7   # of the drag-limited deceleration that the braking ramp may ask for
