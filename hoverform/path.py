@@ -301,7 +301,9 @@ def _arc_candidates(p, x0, y0, psi0, kappa, lo, hi, tol):
     """Candidate local arc lengths on one arc for points p, within [lo, hi]:
     the first point at the angle of p about the centre (NaN if outside), a
     second one a full turn later (NaN if outside), and both ends; with the
-    flag of points within tol of the arc's centre (every arc point equally near)."""
+    flag of points within tol of the arc's centre (every arc point equally near).
+    A first or second candidate that no point has (a second turn on an arc of less
+    than one, or a short window) is left out: it would never be the nearest."""
     rho = 1.0 / abs(kappa)
     sign = math.copysign(1.0, kappa)
     cx, cy = x0 - math.sin(psi0) / kappa, y0 + math.cos(psi0) / kappa
@@ -311,7 +313,5 @@ def _arc_candidates(p, x0, y0, psi0, kappa, lo, hi, tol):
     first = lo + turn * rho
     second = first + 2.0 * math.pi * rho
     at_centre = (np.hypot(rx, ry) <= tol) & (hi > lo)
-    return (
-        [np.where(first <= hi, first, np.nan), np.where(second <= hi, second, np.nan), lo, hi],
-        [at_centre, at_centre, at_centre, at_centre],
-    )
+    ts = [np.where(t <= hi, t, np.nan) for t in (first, second) if (t <= hi).any()] + [lo, hi]
+    return ts, [at_centre] * len(ts)
