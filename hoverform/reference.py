@@ -111,7 +111,7 @@ class References:
         pos, psi = path.position(sigma), path.heading(sigma)
         self.sigma = sigma
         self.s_of_sigma = np.empty((n_craft, len(sigma)))
-        d_of_sigma = np.empty((n_craft, len(sigma)))       # only the tables keep it (not held: 8 B per sample)
+        d_of_sigma = np.empty((n_craft, len(sigma)))       # lateral offsets: make the tables, not kept
         valid = np.empty((n_craft, len(sigma)), bool)
         for k in range(n_craft):
             pr = path.project(pos + rotate(offsets[k], psi))

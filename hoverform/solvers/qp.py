@@ -80,7 +80,7 @@ class QpBackend(ABC):
         """Solve the step's n QPs (q (n, nz), bl and bu (n, nz + ng), J as ``dense`` says)."""
 
     def clip(self, b: np.ndarray) -> np.ndarray:
-        """Bounds with every infinite one at +-inf (as np.clip, without its wrapper's cost)."""
+        """Bounds within +-inf, this back end's stand-in for infinity (np.clip, without its wrapper's cost)."""
         return np.minimum(np.maximum(b, -self.inf), self.inf)
 
 
