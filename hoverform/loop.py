@@ -192,12 +192,11 @@ class ClosedLoop:
         m.e_psi = wrap_angle(m.state[:, 2] - self.su.path.heading(m.s))
         psi_c = float(self.su.path.heading(m.s_c))
         err, true_coords = self.errors(m, psi_c)
-        u_r = self.su.refs.u_r_at(self.su.refs.slot_s_at(m.s_c)[:, None])[:, 0]    # each slot's speed
         mode, factor = self.update(err)
         mode, plan, inputs = self.control(m, mode, factor, err, events)
         # measurement to inputs: the controller's whole step (less the untimed first plan)
         t_step = time.perf_counter() - t_step0 - (self.info.get("prepare_time_s", 0.0) if step == 0 else 0.0)
-        self.record(_step_data(self.su, m, true_coords, inputs, u_r, factor, err, plan, mode, events), plan, t_step)
+        self.record(_step_data(self.su, m, true_coords, inputs, factor, err, plan, mode, events), plan, t_step)
         if plan is not None and plan.mode == BRAKING:
             return "failed", (f"solver failed {self.su.controller.failures} step(s) in a row with no plan to "
                               f"fall back on ({plan.status}); braked")
@@ -284,9 +283,11 @@ def run_info(su) -> dict:
     }
 
 
-def _step_data(su, m: Measured, coords, inputs, u_r, factor, err: Errors, plan: Plan | None, mode: str,
+def _step_data(su, m: Measured, coords, inputs, factor, err: Errors, plan: Plan | None, mode: str,
                events: list) -> StepData:
+    """The step's record (after its inputs are known: what only the record needs is computed here)."""
     s = coords[:, 0]
+    u_r = su.refs.u_r_at(su.refs.slot_s_at(m.s_c)[:, None])[:, 0]    # each slot's reference speed
     d_ref, d_exact = su.refs.tables_at(s[:, None], "d_ref", "d_exact")
     d_ref, lat = d_ref[:, 0], coords[:, 1] - d_exact[:, 0]
     N = su.cfg.mpc.n_points

@@ -20,6 +20,7 @@ counted apart from the failures.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -45,7 +46,7 @@ class Plan:
     """Inputs (n, 2) to apply for one sample time and what the solve reported."""
 
     inputs: np.ndarray
-    horizon_xy: np.ndarray
+    horizon: Callable[[], np.ndarray]    # makes horizon_xy (for the record, not on the control path)
     ok: bool
     mode: str
     iterations: int
@@ -56,6 +57,11 @@ class Plan:
     result: str = CONVERGED     # converged | unconverged (stopped at a limit) | failed
     rescued: bool = False       # the first solve failed; the second (cold start, or the full NLP for an RTI) solved the step
     stalled: np.ndarray | None = None   # craft lifted to the minimum progress speed (spatial)
+
+    @functools.cached_property
+    def horizon_xy(self) -> np.ndarray:
+        """Predicted positions (n, N, 2), inertial, m (the measured ones held where there is no plan)."""
+        return self.horizon()
 
 
 def braking(state: np.ndarray, vp: VehicleParams) -> np.ndarray:
@@ -98,9 +104,10 @@ class _MPC:
                 xs, Us = None, None
                 mode, inputs = BRAKING, braking(state, self.vp)
         inputs = self._clip(inputs)
-        hxy = self.horizon_xy(node_pos, xs) if xs is not None else np.repeat(state[:, None, :2], self.ocp.N, 1)
+        hxy = (functools.partial(self.horizon_xy, node_pos, xs) if xs is not None
+               else functools.partial(np.repeat, state[:, None, :2], self.ocp.N, 1))
         t2 = time.perf_counter()
-        return Plan(inputs=inputs, horizon_xy=hxy, ok=ok, mode=mode, iterations=res.iterations,
+        return Plan(inputs=inputs, horizon=hxy, ok=ok, mode=mode, iterations=res.iterations,
                     solve_time=res.solve_time, objective=res.f if np.isfinite(res.f) else float("nan"),
                     status=res.status, result=result, rescued=res.rescued,
                     timing={"t_params": t_params, "t_solve": res.solve_time, "t_extract": t2 - t1})
