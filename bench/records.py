@@ -238,30 +238,39 @@ def _umask() -> int:
     return mask
 
 
+def _temp_beside(path: Path) -> Path:
+    """A new empty temporary file in ``path``'s folder (made if missing), with the
+    permissions a plain new file would get."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    os.chmod(tmp, 0o666 & ~_umask())
+    return Path(tmp)
+
+
+def _commit(tmp: Path, path: Path) -> None:
+    """fsync ``tmp``, ``os.replace`` it onto ``path`` and fsync the folder."""
+    fd = os.open(tmp, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
 def atomic_write(path: Path, write) -> Path:
     """Write ``path`` via ``write(tmp_path)`` to a temporary file in the same folder,
     fsync it, then ``os.replace`` it into place: readers see the old file or the
     whole new one, never a part."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    tmp = _temp_beside(path)
     try:
-        os.chmod(tmp, 0o666 & ~_umask())
-        write(Path(tmp))
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
+        write(tmp)
+        _commit(tmp, path)
     except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
+        tmp.unlink(missing_ok=True)
         raise
-    _fsync_dir(path.parent)
     return path
 
 
@@ -296,10 +305,7 @@ class StepsWriter:
 
     def __init__(self, job_dir, columns=()):
         self.path, self.columns = Path(job_dir) / STEPS_FILE, list(columns)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
-        os.close(fd)
-        self.tmp, self.writer = Path(tmp), None
+        self.tmp, self.writer = _temp_beside(self.path), None
 
     def write(self, columns: dict) -> None:
         import pyarrow as pa
@@ -314,13 +320,7 @@ class StepsWriter:
         if self.writer is None:         # no step at all: the empty table
             self.write({c: [] for c in self.columns})
         self.writer.close()
-        os.chmod(self.tmp, 0o666 & ~_umask())
-        fd = os.open(self.tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(self.tmp, self.path)
+        _commit(self.tmp, self.path)
 
     def abort(self) -> None:
         if self.writer is not None:
