@@ -17,7 +17,7 @@ from pathlib import Path
 
 from bench import records
 from hoverform.config import (FormationConfig, MpcConfig, PlantConfig, ReferenceConfig, RunConfig, ScenarioConfig,
-                              SolverConfig, from_dict, to_dict)
+                              SolverConfig, check_bool, check_choice, from_dict, to_dict)
 from hoverform.errors import ConfigError
 from hoverform.vehicle import VehicleParams
 
@@ -95,13 +95,10 @@ class BenchConfig:
     rep: int | None = None            # set by bench for the repetitions of an experiment
 
     def __post_init__(self):
-        if self.task not in TASKS:
-            raise ConfigError("task", self.task, f"must be one of {', '.join(TASKS)}")
+        check_choice("task", self.task, TASKS)
         for k in ("viewer", "redo", "retry_failed", "log_rerun"):
-            if not isinstance(getattr(self, k), bool):
-                raise ConfigError(k, getattr(self, k), "must be true or false")
-        if self.reuse not in REUSE:
-            raise ConfigError("reuse", self.reuse, f"must be one of {', '.join(REUSE)}")
+            check_bool(k, getattr(self, k))
+        check_choice("reuse", self.reuse, REUSE)
         seed = self.seed
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
             raise ConfigError("seed", seed, "must be a non-negative integer or null")

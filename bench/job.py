@@ -33,7 +33,7 @@ def _rerun_observer(path: Path, viewer: bool):
     return RerunObserver(path, viewer=viewer)
 
 
-def _identity(cfg: RunConfig, bench: dict, rid: str) -> dict:
+def _identity(cfg: RunConfig, bench: BenchConfig, rid: str) -> dict:
     m = cfg.mpc
     exp = bench.experiment or {}
     return {

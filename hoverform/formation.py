@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .checks import check_int, check_real
+from .checks import check_choice, check_int, check_real
 from .errors import ArgumentError
 
 KINDS = ("triangle", "line", "wedge", "grid", "column")
@@ -267,8 +267,7 @@ def grid(n: int, spacing: float) -> Formation:
 def make(kind: str, size: int, spacing: float) -> Formation:
     """Formation of ``kind`` in ("triangle", "line", "wedge", "grid", "column") with
     ``size`` members ``spacing`` m apart (the triangle: 3 members, side = spacing)."""
-    if not isinstance(kind, str) or kind not in KINDS:
-        raise ArgumentError("kind", kind, f"must be one of {', '.join(KINDS)}")
+    check_choice("kind", kind, KINDS)
     size, spacing = _check_size(size), _check_spacing(spacing)
     if kind == "triangle":
         if size != 3:

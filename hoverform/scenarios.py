@@ -71,8 +71,8 @@ def formation(cfg: FormationConfig) -> Formation:
     """The Formation of a FormationConfig (the thesis triangle when kind is triangle)."""
     try:
         return triangle(cfg.spacing) if cfg.kind == "triangle" else make(cfg.kind, cfg.size, cfg.spacing)
-    except ArgumentError as exc:    # the config's field (members at one offset: the spacing)
-        field = "spacing" if exc.field == "offsets" else exc.field
+    except ArgumentError as exc:    # the config's field (members at one offset, the triangle's side: the spacing)
+        field = "spacing" if exc.field in ("offsets", "side") else exc.field
         raise ConfigError(f"formation.{field}", getattr(cfg, field, exc.value), exc.why) from None
 
 

@@ -41,6 +41,14 @@ LIMIT_STATUSES = ("maximum iterations reached", "max_iter_reached", "MAX_ITER", 
 QP_TOL = 1e-5   # max violation of the linearised constraints for a conic QP to count as solved
 
 
+def check_conic(name: str, plugin) -> str:
+    """``plugin`` if it is one of QP_OPTIONS that this CasADi has, else a ConfigError naming ``name``."""
+    if plugin not in QP_OPTIONS or not ca.has_conic(plugin):
+        raise ConfigError(name, plugin, "QP solver not available here; try one of "
+                          + ", ".join(q for q in QP_OPTIONS if ca.has_conic(q)))
+    return plugin
+
+
 def to_csc(M: ca.DM | ca.Sparsity, values=None) -> sp.csc_matrix:
     """A CasADi (CCS) matrix or pattern as scipy CSC, with ``values`` in CasADi's nonzero order."""
     S = M if isinstance(M, ca.Sparsity) else M.sparsity()

@@ -29,7 +29,7 @@ from .. import codegen
 from ..config import check_bool, check_int, check_name
 from ..errors import ConfigError
 from .base import NLP, Options, SolveResult, Solver, check_mapping
-from .qp import BACKENDS, QP_OPTIONS
+from .qp import BACKENDS, check_conic
 
 REGULARISATION = 1e-8   # on H's diagonal: the cost sees the inputs only through their rates
 STEP_TOL = 1e-9         # max |dz| of a first plan that has converged
@@ -63,9 +63,7 @@ class RtiOptions(Options):
             check_mapping(f"solver.options.{key}", getattr(self, key))
         for key in ("qpsolvers", "cvxpy"):
             check_name(f"solver.options.{key}", getattr(self, key))
-        if self.conic not in QP_OPTIONS or not ca.has_conic(self.conic):
-            raise ConfigError("solver.options.conic", self.conic, "QP solver not available here; try one of "
-                              + ", ".join(q for q in QP_OPTIONS if ca.has_conic(q)))
+        check_conic("solver.options.conic", self.conic)
 
 
 class RealTimeIteration(Solver):

@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-from ..errors import ConfigError
+from ..config import check_choice
 from .base import NLP, CasadiNlpsol, Options, check_mapping
-from .qp import QP_OPTIONS
+from .qp import QP_OPTIONS, check_conic
 
 HESSIANS = ("gauss-newton", "exact")
 REGULARISATION = 1e-4  # on the Gauss-Newton Hessian's diagonal: damps the steps (Levenberg-Marquardt), keeps the optimum
@@ -41,11 +41,8 @@ class SqpOptions(Options):
     sqpmethod: dict = field(default_factory=dict)         # sqpmethod's own, over ours
 
     def __post_init__(self):
-        if self.qpsol not in QP_OPTIONS or not ca.has_conic(self.qpsol):
-            raise ConfigError("solver.options.qpsol", self.qpsol, "QP solver not available here; try one of "
-                              + ", ".join(q for q in QP_OPTIONS if ca.has_conic(q)))
-        if self.hessian not in HESSIANS:
-            raise ConfigError("solver.options.hessian", self.hessian, f"must be one of {', '.join(HESSIANS)}")
+        check_conic("solver.options.qpsol", self.qpsol)
+        check_choice("solver.options.hessian", self.hessian, HESSIANS)
         check_mapping("solver.options.qpsol_options", self.qpsol_options)
         check_mapping("solver.options.sqpmethod", self.sqpmethod)
 
