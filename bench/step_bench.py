@@ -116,10 +116,8 @@ def _rti(su):
 def _qps(rti, calls: list, replay: int):
     """Per recorded step (after the untimed first plan): the (q, J, bl, bu) of rti's QPs there."""
     for p, x0 in calls[1:replay + 1]:
-        X, P = x0.reshape(rti.n, rti.nz), p.reshape(rti.n, rti.np_)
-        g, J, grad, _ = rti.linearise(X, P)
-        at = np.concatenate([X, g], axis=1)
-        yield grad, np.ascontiguousarray(J), rti.qp.clip(rti.lo[None, :] - at), rti.qp.clip(rti.hi[None, :] - at)
+        q, J, bl, bu, _ = rti.qp_at(x0.reshape(rti.n, rti.nz), p.reshape(rti.n, rti.np_))
+        yield q, np.ascontiguousarray(J), rti.qp.clip(bl), rti.qp.clip(bu)
 
 
 def qp_variants(su, calls: list, replay: int, craft: int) -> dict:

@@ -116,6 +116,13 @@ class RealTimeIteration(Solver):
         J = J.reshape(n, ng, nz) if self.qp.dense else J.reshape(n, -1)
         return g.reshape(n, ng), J, grad.reshape(n, nz), np.asarray(f).reshape(n)
 
+    def qp_at(self, X: np.ndarray, P: np.ndarray):
+        """The blocks' QPs at the guess X (n, nz) and parameters P (n, np): (q, J, bl, bu) in
+        the back end's form (bounds on [dz; J dz], unclipped) and the cost f (n,)."""
+        g, J, grad, f = self.linearise(X, P)
+        at = np.concatenate([X, g], axis=1)
+        return grad, J, self.lo[None, :] - at, self.hi[None, :] - at, f
+
     def model_cost(self, f, grad, dz) -> float:
         """f(z + dz) from the QP model: f + grad'dz + 1/2 dz'H dz (exact for a quadratic cost)."""
         if self.H is not None:
@@ -132,9 +139,8 @@ class RealTimeIteration(Solver):
         n_iter = 1 if self.started else self.options.init_iter
         cost, iters, limit, res = float("nan"), 0, n_iter > 1, None
         for _ in range(n_iter):
-            g, J, grad, f = self.linearise(X, P)
-            at = np.concatenate([X, g], axis=1)
-            res = self.qp.solve(grad, J, self.lo[None, :] - at, self.hi[None, :] - at)
+            grad, J, bl, bu, f = self.qp_at(X, P)
+            res = self.qp.solve(grad, J, bl, bu)
             iters += res.iterations
             X = X + res.dz
             if not res.ok or not np.all(np.isfinite(res.dz)):
