@@ -129,7 +129,7 @@ def _quote(text: str) -> str:
     return "'" + text.replace("\\", "\\\\").replace("'", "\\'") + "'"
 
 
-def _launch_overrides(j: Job, sweep_dir: Path, n_jobs: int, parallel: bool) -> list[str]:
+def _launch_overrides(j: Job, sweep_dir: Path) -> list[str]:
     return j.overrides + [f"hydra.sweep.dir={_quote(str(sweep_dir))}", f"hydra.sweep.subdir={j.name}"]
 
 
@@ -197,7 +197,7 @@ def prepare(hydra, overrides: list[str], config_name: str = CONFIG_NAME,
         with open_dict(master.hydra):
             master.hydra.overrides.hydra = (list(master.hydra.overrides.hydra)
                                             + _env_overrides(len(jobs), parallel))
-        launch = [_launch_overrides(j, sweep_dir, len(jobs), parallel) for j in jobs]
+        launch = [_launch_overrides(j, sweep_dir) for j in jobs]
         ids = _validate(hydra, master, jobs, launch)
     except BadConfig:
         raise
