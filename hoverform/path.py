@@ -77,6 +77,7 @@ class Path:
         self.start_pose = check_pose("start_pose", start_pose)
         self.segments = _tidy(segments)
         self._kappa = np.array([seg.curvature for seg in self.segments])
+        self._kappa.flags.writeable = False
         self._lengths = np.array([seg.length for seg in self.segments])
         self.switch_points = np.concatenate(([0.0], np.cumsum(self._lengths)))
         self.switch_points.flags.writeable = False
@@ -135,6 +136,11 @@ class Path:
         value of the segment after it (``side="right"``) or before it (``"left"``)."""
         s_arr = self._locate(s)[0]
         return self._kappa[np.searchsorted(self.switch_points[1:-1], s_arr, side=side)]
+
+    @property
+    def segment_curvatures(self) -> np.ndarray:
+        """Signed curvature (1/m) of each segment, in order (read-only)."""
+        return self._kappa
 
     def normal(self, s) -> np.ndarray:
         """Unit left normal n(s) = (-sin psi, cos psi), shape s.shape + (2,)."""

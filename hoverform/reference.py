@@ -95,7 +95,8 @@ class Profile:
 
 
 class References:
-    """Per-craft tables of d_ref (exact and approximated), u_r and kappa vs own arc length."""
+    """Per-craft tables of d_ref (exact and approximated), u_r and kappa vs own arc length
+    (kappa as the path segment of each node; the nodes themselves are not stored)."""
 
     def __init__(self, path: Path, formation: Formation, profile: Profile, cfg: ReferenceConfig,
                  sigma_knots: np.ndarray):
@@ -157,24 +158,22 @@ class References:
         self.breaks = np.full((n_craft, 2 * nb), pad)
         for k, b in enumerate(breaks):
             self.breaks[k, :2 * len(b)] = np.repeat(b, 2)
-        self.nodes = np.empty((n_craft, M + 2 * nb))
-        left = np.empty((n_craft, M + 2 * nb), bool)
-        for k in range(n_craft):
-            x = np.r_[s_lo[k] + self.grid * np.arange(M), self.breaks[k]]
-            first = np.r_[np.zeros(M, bool), np.tile([True, False], nb)]
-            order = np.argsort(x, kind="stable")
-            self.nodes[k], left[k] = x[order], first[order]
         self._flat_breaks = (self.breaks + self._row_shift(np.arange(n_craft))[:, None]).ravel()
-        self.d_exact = np.empty_like(self.nodes)
+        self._next_break = np.c_[self.breaks, np.full(n_craft, np.inf)]   # breaks[r, before], never past the end
+        n_nodes = M + 2 * nb
+        self.d_exact = np.empty((n_craft, n_nodes))
         self._d_approx, self._approx_knots = None, []
-        self.u_r = np.empty_like(self.nodes)
-        self.kappa = np.empty_like(self.nodes)
-        for i in range(0, n_craft, 64):         # in bands of craft: the temporaries stay small
-            x_in, lf = np.clip(self.nodes[i:i + 64], 0.0, path.length), left[i:i + 64]
-            self.kappa[i:i + 64] = np.where(lf, path.curvature(x_in, side="left"), path.curvature(x_in))
+        self.u_r = np.empty((n_craft, n_nodes))
+        # kappa at the nodes as the path segment each lies on (the side a break names): 1 byte, not 8
+        self.segment = np.empty((n_craft, n_nodes), np.min_scalar_type(len(path.segments)))
+        inner = path.switch_points[1:-1]
         kappa_sig, kappa_sw = path.curvature(sig), path.curvature(sig[at_switch], side="left")   # V_c's
         for k in range(n_craft):
-            sk, dk, xk = own_s(k), d_of_sigma[k, start:], self.nodes[k]
+            sk, dk = own_s(k), d_of_sigma[k, start:]
+            xk, left = self.craft_nodes(k)
+            x_in = np.clip(xk, 0.0, path.length)
+            self.segment[k] = np.where(left, np.searchsorted(inner, x_in, side="left"),
+                                       np.searchsorted(inner, x_in, side="right"))
             knots = self._knots(sig, sk, sigma_knots)
             self._approx_knots.append((np.interp(knots, sig, sk), np.interp(knots, sig, dk)))
             if self.cfg.speed == "rigid":
@@ -183,7 +182,7 @@ class References:
                 ratio_l = slot_speed_ratio(kappa_sw, *self.offsets[k])
                 xp = np.insert(sk, at_switch, sk[at_switch])
                 fp = np.insert(u_c * ratio_r, at_switch, u_c[at_switch] * ratio_l)
-                self.u_r[k] = interp_sided(xk, xp, fp, left[k])
+                self.u_r[k] = interp_sided(xk, xp, fp, left)
             else:
                 g_sig = 1.0 - path.curvature(np.clip(sk, 0, path.length)) * dk
                 self.u_r[k] = np.interp(xk, sk, self._speed_at_knots(sig, g_sig, u_c, knots, T))
@@ -195,10 +194,26 @@ class References:
         """The approximated offset (thesis 3-3-3: smoothstep between the knots) at every
         craft's nodes; made on first use (reference.offset=approximated, or a comparison)."""
         if self._d_approx is None:
-            self._d_approx = np.empty_like(self.nodes)
+            self._d_approx = np.empty_like(self.d_exact)
             for k, (s_kn, d_kn) in enumerate(self._approx_knots):
-                self._d_approx[k] = smoothstep(s_kn, d_kn, self.nodes[k])
+                self._d_approx[k] = smoothstep(s_kn, d_kn, self.craft_nodes(k)[0])
         return self._d_approx
+
+    @property
+    def kappa(self) -> np.ndarray:
+        """Path curvature (1/m) at every craft's nodes (n_craft, nodes), made on access from
+        ``segment``; look-ups (``kappa_at``, ``tables_at``) read the segments instead."""
+        return self.path.segment_curvatures[self.segment]
+
+    def craft_nodes(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Craft k's table nodes (m of its own arc length, sorted) and, per node, whether it is
+        the first of a break's two (its value is the one before the break). Made on demand:
+        the uniform grid s_lo + grid i merged with the breaks (stable: a uniform node first)."""
+        nb = self.breaks.shape[1]
+        x = np.r_[self.s_lo[k] + self.grid * np.arange(self.M), self.breaks[k]]
+        first = np.r_[np.zeros(self.M, bool), np.tile([True, False], nb // 2)]
+        order = np.argsort(x, kind="stable")
+        return x[order], first[order]
 
     def _row_shift(self, rows: np.ndarray) -> np.ndarray:
         """Offset that puts each craft's breaks in its own band of one sorted array (every
@@ -244,7 +259,7 @@ class References:
         every table: held constant past the tables' ends. The node below s is the uniform one
         below it plus the breaks before it (``_tabulate``): found without a search per craft."""
         s = np.asarray(s, float)
-        rows = np.arange(self.nodes.shape[0]) if craft is None else np.asarray(craft)
+        rows = np.arange(len(self.s_lo)) if craft is None else np.asarray(craft)
         shape = (-1,) + (1,) * (s.ndim - 1)
         lo, r = self.s_lo[rows].reshape(shape), rows.reshape(shape)
         x = np.clip(s, lo, lo + self.grid * (self.M - 1))
@@ -252,36 +267,45 @@ class References:
         shift = self._row_shift(r)
         before = np.searchsorted(self._flat_breaks, x + shift, side="left") - r * self.breaks.shape[1]
         j = i + before
-        x0, x1 = self.nodes[r, j], self.nodes[r, j + 1]
+        # nodes j and j + 1 without a stored node table: the last node below x is the larger of
+        # the uniform node i and the break before x, the next one the smaller of the two after
+        u = lo + self.grid * i
+        b = self._next_break
+        x0 = np.maximum(u, np.where(before > 0, b[r, np.maximum(before - 1, 0)], -np.inf))
+        x1 = np.minimum(lo + self.grid * (i + 1), b[r, before])
         dx = x1 - x0
         f = np.where(dx > 0.0, (x - x0) / np.where(dx > 0.0, dx, 1.0), 0.0)
         return r, j, f
 
-    @staticmethod
-    def _interpolate(table: np.ndarray, weights) -> np.ndarray:
+    def _interpolate(self, name: str, weights) -> np.ndarray:
+        """Table ``name`` linearly interpolated with ``weights`` (``_weights``)."""
         r, j, f = weights
+        if name == "kappa":
+            seg, kappas = self.segment, self.path.segment_curvatures
+            return kappas[seg[r, j]] * (1.0 - f) + kappas[seg[r, j + 1]] * f
+        table = getattr(self, name)
         return table[r, j] * (1.0 - f) + table[r, j + 1] * f
 
-    def _lookup(self, table: np.ndarray, s: np.ndarray, craft: np.ndarray | None = None) -> np.ndarray:
-        """Per-craft ``table`` linearly interpolated at own arc lengths s (n_craft, ...)."""
-        return self._interpolate(table, self._weights(s, craft))
+    def _lookup(self, name: str, s: np.ndarray, craft: np.ndarray | None = None) -> np.ndarray:
+        """Per-craft table ``name`` linearly interpolated at own arc lengths s (n_craft, ...)."""
+        return self._interpolate(name, self._weights(s, craft))
 
     def tables_at(self, s, *names: str, craft=None) -> tuple[np.ndarray, ...]:
         """Several tables (``d_ref``, ``d_exact``, ``u_r``, ``kappa``) at the same own arc
         lengths s, found once: the same values as their ``*_at`` methods."""
         w = self._weights(s, craft)
-        return tuple(self._interpolate(getattr(self, name), w) for name in names)
+        return tuple(self._interpolate(name, w) for name in names)
 
     def d_ref_at(self, s, craft=None):
         """Reference lateral offset (m, + left) of each craft at its own arc lengths s."""
-        return self._lookup(self.d_ref, s, craft)
+        return self._lookup("d_ref", s, craft)
 
     def d_exact_at(self, s, craft=None):
-        return self._lookup(self.d_exact, s, craft)
+        return self._lookup("d_exact", s, craft)
 
     def u_r_at(self, s, craft=None):
         """Reference surge speed (m/s) of each craft at its own arc lengths s."""
-        return self._lookup(self.u_r, s, craft)
+        return self._lookup("u_r", s, craft)
 
     def slot_s_at(self, sigma: float) -> np.ndarray:
         """Own arc length (m) of every craft's slot when V_c is at its arc length sigma (n_craft,).
@@ -310,7 +334,7 @@ class References:
         return float(self.profile.speed(sigma)) * slot_speed_ratio(k, self.offsets[:, 0], self.offsets[:, 1])
 
     def kappa_at(self, s, craft=None):
-        return self._lookup(self.kappa, s, craft)
+        return self._lookup("kappa", s, craft)
 
     def start_coords(self) -> tuple[np.ndarray, np.ndarray]:
         """(s, d) of every craft at V_c's start, on its reference."""

@@ -79,7 +79,8 @@ def _plan(cfg: RunConfig):
 
 def check_feasible(cfg: RunConfig, refs: reference.References) -> None:
     """Domain and actuator checks that need the references (one-line ConfigErrors)."""
-    qk = np.array([np.min(1.0 - d * kap) for d, kap in zip(refs.d_exact, refs.kappa)])   # per craft
+    kappas = refs.path.segment_curvatures
+    qk = np.array([np.min(1.0 - d * kappas[seg]) for d, seg in zip(refs.d_exact, refs.segment)])   # per craft
     if qk.min() <= Q_MIN:
         k = int(np.argmin(qk))
         raise ConfigError("formation.spacing", cfg.formation.spacing,

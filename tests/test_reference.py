@@ -65,7 +65,7 @@ def test_approximated_offset_matches_exact_at_knots_and_is_smooth(refs):
     k = 1
     s = np.linspace(refs.s_lo[k] + 0.01, 10.0, 4000)
     d_ex = refs.d_exact_at(s[None], [k])[0]
-    d_ap = refs._lookup(refs.d_approx, s[None], [k])[0]
+    d_ap = refs._lookup("d_approx", s[None], [k])[0]
     assert np.abs(d_ap - d_ex).max() < 0.03          # the kink is within the member's extent
     slope = np.diff(d_ap) / np.diff(s)
     assert np.abs(np.diff(slope)).max() < 0.05         # no kinks: C1 up to the table's resolution
@@ -173,3 +173,36 @@ def test_curvature_table_switches_at_the_members_own_switch_points(coarse):
                 continue
             before, after = refs.kappa_at(np.array([[sw - 1e-9, sw + 1e-9]]), [k])[0]
             assert before == path.curvature(sw, side="left") and after == path.curvature(sw)
+
+
+def test_look_up_without_a_node_table_is_the_interpolation_between_the_craft_nodes(coarse):
+    """The look-up finds its two nodes from the uniform grid and the breaks, without a
+    stored node table: at random lengths, at every node and one ulp either side of it
+    (but within 1e-9 m of a break, where either side is right), the values are the
+    linear interpolation between the bracketing nodes of ``craft_nodes`` (found here
+    by a plain search), and kappa is the path's curvature."""
+    path, refs = coarse.path, coarse.refs
+    rng = np.random.default_rng(7)
+    for k in range(len(refs.offsets)):
+        nodes, first = refs.craft_nodes(k)
+        real = nodes <= refs.s_lo[k] + refs.grid * (refs.M - 1)          # the padding breaks are never read
+        nodes, first = nodes[real], first[real]
+        assert np.all(np.diff(nodes) >= 0.0) and np.all(nodes[:-1][first[:-1]] == nodes[1:][first[:-1]])
+        s = np.r_[rng.uniform(nodes[0], nodes[-1], 500), nodes, np.nextafter(nodes, -np.inf),
+                  np.nextafter(nodes, np.inf)]
+        s = np.clip(s, nodes[0], nodes[-1])
+        j = np.clip(np.searchsorted(nodes, s, side="right") - 1, 0, len(nodes) - 2)
+        brk = nodes[:-1][first[:-1]]       # at a break either side is right (within the look-up's rounding)
+        at_break = np.abs(s[:, None] - brk[None, :]).min(axis=1, initial=np.inf) < 1e-9
+        x0, x1 = nodes[j], nodes[j + 1]
+        f = np.where(x1 > x0, (s - x0) / np.where(x1 > x0, x1 - x0, 1.0), 0.0)
+        want = refs.d_exact[k, j] * (1 - f) + refs.d_exact[k, j + 1] * f
+        got = refs.d_exact_at(s[None], [k])[0]
+        np.testing.assert_allclose(got[~at_break], want[~at_break], rtol=0, atol=1e-12)
+        kap = refs.kappa_at(s[None], [k])[0]
+        inside = ~at_break & (s > 0.0) & (s < path.length)
+        np.testing.assert_allclose(kap[inside], path.curvature(s[inside]), rtol=1e-14, atol=0)
+        sides = np.where(first, path.curvature(np.clip(nodes, 0, path.length), side="left"),
+                         path.curvature(np.clip(nodes, 0, path.length)))
+        np.testing.assert_array_equal(refs.kappa[k, :len(nodes)], sides)
+

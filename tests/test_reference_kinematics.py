@@ -69,8 +69,8 @@ def replay(refs: reference.References, path: Path, t_end: float | None = None):
     x_g, w_g = GAUSS
     for i, k in enumerate(craft):
         ell = np.interp(sigma, edges, ell_edges[:, i])
-        nodes = np.unique(refs.nodes[k][refs.nodes[k] <= min(refs.s_lo[k] + refs.grid * (refs.M - 1),
-                                                            path.length)])
+        own = refs.craft_nodes(k)[0]
+        nodes = np.unique(own[own <= min(refs.s_lo[k] + refs.grid * (refs.M - 1), path.length)])
         lo, hi = nodes[:-1], nodes[1:]
         half = 0.5 * (hi - lo)
         q = (0.5 * (hi + lo))[:, None] + half[:, None] * x_g[None, :]         # (cells, 3)
