@@ -65,15 +65,21 @@ def _config(case: str, steps: int):
 
 
 def closed_loop(case: str, steps: int):
-    """(setup, result, calls): our fastest controller in the closed loop, every solve recorded."""
+    """(setup, result, calls, (tables s, build s)): our fastest controller in the closed loop,
+    every solve recorded; setup split into validation (its reference tables) and the build
+    (OCP + solver), which is a bench job's whole setup when its sweep validated it in-process."""
+    from hoverform import reference
     from hoverform.loop import ClosedLoop
     from hoverform.plant import Plant
-    from hoverform.run import build, initial_state
+    from hoverform.run import build, initial_state, validate
 
     cfg = _config(case, steps)
+    reference.forget()          # tables built here, not kept from an earlier case
     t0 = time.perf_counter()
-    su = build(cfg)
-    setup_s = time.perf_counter() - t0
+    checked = validate(cfg)
+    t1 = time.perf_counter()
+    su = build(checked)
+    setup_s = (t1 - t0, time.perf_counter() - t1)
     solver, calls = su.controller.solver, []
     inner = solver.solve
 
@@ -308,7 +314,8 @@ def run_case(case: str, steps: int, replay: int, craft: int) -> dict:
     ours_step = vc.t_step.to_numpy()[1:]
     ours_solve = vc.solve_time.to_numpy()[1:]
     out = {"case": CASES[case]["name"], "status": s["status"], "reached_end": s["reached_end"],
-           "n_steps": s["n_steps"], "formation_err_max_m": s["formation_err_max_m"], "setup_s": setup_s,
+           "n_steps": s["n_steps"], "formation_err_max_m": s["formation_err_max_m"],
+           "setup_s": sum(setup_s), "setup_tables_s": setup_s[0], "setup_build_s": setup_s[1],
            "rows": {}}
     out["rows"]["ours: controller step (rti_daqp)"] = {"per_step": list(ours_step), "note": "measurement to inputs"}
     out["rows"]["ours: solve (rti_daqp)"] = {"per_step": list(ours_solve), "note": "linearise + QPs"}
@@ -323,7 +330,9 @@ def table(res: dict) -> str:
     ref = _stats(res["rows"]["ours: controller step (rti_daqp)"]["per_step"])[0]
     lines = [f"### {res['case']}: status {res['status']}, reached end {res['reached_end']}, "
              f"{res['n_steps']} steps, max formation error {res['formation_err_max_m']:.4f} m, "
-             f"setup {res['setup_s']:.1f} s", "",
+             f"setup {res['setup_s']:.1f} s (reference tables {res['setup_tables_s']:.1f} s, "
+             f"then OCP + solver {res['setup_build_s']:.2f} s: a bench job's setup under the basic "
+             "launcher, whose sweep validation made the tables)", "",
              "| what | median (ms) | max (ms) | × our step | notes |", "|---|---|---|---|---|"]
     for name, row in res["rows"].items():
         med, mx = _stats(row["per_step"])

@@ -42,6 +42,12 @@ MAX_CELLS = 8000  # table cells per craft at most: long (scaled) paths get a coa
 REFERENCE_STEP = 10  # every 10th sample of each reference path is kept for plots and logs
 
 
+def _read_only(*arrays: np.ndarray) -> None:
+    """Tables may be shared by several runs (``build``): nothing writes to them."""
+    for a in arrays:
+        a.flags.writeable = False
+
+
 def smoothstep(xk: np.ndarray, yk: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Piecewise cubic through knots (xk, yk) with zero slope at each knot (C1).
 
@@ -131,6 +137,9 @@ class References:
         self._start = self.s_of_sigma[:, start].copy(), d_of_sigma[:, start].copy()
         self._reference_sd = [(s[v][::REFERENCE_STEP].copy(), d[v][::REFERENCE_STEP].copy())   # not views
                               for s, d, v in zip(self.s_of_sigma, d_of_sigma, valid)]
+        _read_only(self.sigma, self.s_of_sigma, self.offsets, self.s_lo, self.breaks, self._flat_breaks,
+                   self._next_break, self.d_exact, self.u_r, self.segment, *self._start,
+                   *(a for sd in self._reference_sd for a in sd))
 
     # -- tables ------------------------------------------------------------------
     def _tabulate(self, sigma_knots: np.ndarray, start: int, d_of_sigma: np.ndarray) -> None:
@@ -197,6 +206,7 @@ class References:
             self._d_approx = np.empty_like(self.d_exact)
             for k, (s_kn, d_kn) in enumerate(self._approx_knots):
                 self._d_approx[k] = smoothstep(s_kn, d_kn, self.craft_nodes(k)[0])
+            _read_only(self._d_approx)
         return self._d_approx
 
     @property
@@ -389,6 +399,9 @@ def kink_dips(path: Path, formation: Formation, cfg: ReferenceConfig, drag_per_m
     return tuple(out)
 
 
+_LAST: list = []     # [(inputs, References)]: the tables built last (``build``)
+
+
 def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: float,
           dubins_length: float, lead_out: float, drag_per_m: float | None = None) -> References:
     """References for ``formation`` on the modified ``path`` (lead_in + Dubins + lead_out + margin).
@@ -396,7 +409,31 @@ def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: fl
     V_c brakes on the lead-out runway, or earlier (on the Dubins path's end) when
     the craft's drag, ``drag_per_m`` = du/m in 1/s (per m of path at any speed),
     cannot brake it that quickly (:func:`brake_length`).
+
+    The tables built last are returned again for the same inputs (by value; their
+    arrays are read-only): a sweep validates every job before it starts, and a job
+    run in the same process then does not build them a second time. :func:`forget`
+    lets them go.
     """
+    key = (path.start_pose, path.segments, formation, cfg, float(lead_in), float(dubins_length),
+           float(lead_out), None if drag_per_m is None else float(drag_per_m), GRID, MAX_CELLS, REFERENCE_STEP)
+    if _LAST and _LAST[0][0] == key:
+        return _LAST[0][1]
+    forget()            # the old tables are not held while the new ones are made
+    refs = _build(path, formation, cfg, lead_in=lead_in, dubins_length=dubins_length, lead_out=lead_out,
+                  drag_per_m=drag_per_m)
+    _LAST.append((key, refs))
+    return refs
+
+
+def forget() -> None:
+    """Drop the tables that :func:`build` keeps (e.g. before other processes run the jobs)."""
+    _LAST.clear()
+
+
+def _build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: float,
+           dubins_length: float, lead_out: float, drag_per_m: float | None = None) -> References:
+    """:func:`build`, always anew."""
     s_start = formation.extent_behind + 0.02
     if s_start >= lead_in:
         raise ArgumentError("lead_in", lead_in,

@@ -206,3 +206,24 @@ def test_look_up_without_a_node_table_is_the_interpolation_between_the_craft_nod
                          path.curvature(np.clip(nodes, 0, path.length)))
         np.testing.assert_array_equal(refs.kappa[k, :len(nodes)], sides)
 
+
+def test_the_last_tables_are_reused_for_equal_inputs_only_and_are_read_only():
+    """validate twice with equal configs (new objects) builds the tables once; a change
+    that moves the reference (u_ref) builds new ones; nothing can write to shared tables."""
+    from dataclasses import replace
+
+    from hoverform import reference
+    from hoverform.config import ReferenceConfig
+
+    reference.forget()
+    a = validate(RunConfig()).refs
+    assert validate(RunConfig()).refs is a
+    b = validate(RunConfig(reference=ReferenceConfig(u_ref=0.2))).refs
+    assert b is not a and b.u_r.max() < a.u_r.max()
+    assert validate(RunConfig()).refs is not a                      # only the last is kept
+    c = validate(replace(RunConfig(), max_steps=10)).refs           # the run's budget is not the tables'
+    for table in (c.d_exact, c.u_r, c.segment, c.s_of_sigma, c.d_approx, c.breaks):
+        with pytest.raises(ValueError, match="read-only"):
+            table[0, 0] = 1.0
+    reference.forget()
+    assert validate(RunConfig()).refs is not c
