@@ -191,11 +191,13 @@ class SpatialMPC(_MPC):
         t_start = time.perf_counter()
         H, coll = self.mpc.horizon, self.ocp.coll
         s_nodes = np.minimum(coords[:, :1] + (coll.tau + 1.0) * H / 2.0, self.s_max)
-        kap, dref = self.refs.tables_at(s_nodes, "kappa", "d_ref")
-        xi0, self.stalled = self.initial_xi(state, coords, kap[:, 0])
         # speeds are read along each slot's own horizon (see References.slot_s_at)
         s_slot = self.refs.slot_s_at(coords[0, 0])[:, None] + (s_nodes - coords[:, :1])
-        uref = self.refs.u_r_at(s_slot) * factor[:, None]
+        N = s_nodes.shape[1]       # one look-up for both: kappa, d_ref at the nodes; u_r at the slots
+        kap, dref, ur = self.refs.tables_at(np.concatenate([s_nodes, s_slot], axis=1), "kappa", "d_ref", "u_r")
+        kap, dref = kap[:, :N], dref[:, :N]
+        xi0, self.stalled = self.initial_xi(state, coords, kap[:, 0])
+        uref = ur[:, N:] * factor[:, None]
         p = self.ocp.params(xi0, kap, dref, uref)
         shifted = self._shifted(s_nodes, H)      # the warm guess, and the fallback plan either way
         if shifted is not None:
