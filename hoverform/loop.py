@@ -27,7 +27,8 @@ from .result import STEP_COLUMNS, Observer, RunResult, StepData, StepSink
 
 STOPPED = 0.01      # m/s: below this every craft counts as stopped after OFF
 STOP_TIMEOUT = 20.0  # s of braking after OFF before the run is ended anyway
-SINK_ROWS = 50_000   # (step, craft) rows buffered before a block goes to the sink (~14 MB)
+SINK_ROWS = 10_000   # (step, craft) rows buffered before a block goes to the sink (~3 MB; the block
+                     # and its parquet conversion cost ~4x that: 1024 members plateau 40 MB lower than at 50 000)
 
 
 class DomainExit(Exception):
