@@ -28,6 +28,8 @@ zero progress speed, spec 5). Units: m, m/s.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -40,6 +42,17 @@ from .path import OK, Path
 GRID = 0.002      # m, finest table resolution along each craft's own arc length
 MAX_CELLS = 8000  # table cells per craft at most: long (scaled) paths get a coarser grid
 REFERENCE_STEP = 10  # every 10th sample of each reference path is kept for plots and logs
+THREADS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
+# threads that make the tables, craft by craft (1024 members on 2 cores: validate 25-33 % faster)
+
+
+def each_craft(fn, n: int) -> list:
+    """[fn(0), ..., fn(n - 1)], on THREADS threads when n is large enough to pay (fn writes its
+    own craft's rows; NumPy lets go of the GIL inside its loops)."""
+    if n < 2 * THREADS:
+        return [fn(k) for k in range(n)]
+    with ThreadPoolExecutor(THREADS) as pool:
+        return list(pool.map(fn, range(n)))
 
 
 def _read_only(*arrays: np.ndarray) -> None:
@@ -120,10 +133,12 @@ class References:
         self.s_of_sigma = np.empty((n_craft, len(sigma)))
         d_of_sigma = np.empty((n_craft, len(sigma)))       # lateral offsets: make the tables, not kept
         valid = np.empty((n_craft, len(sigma)), bool)
-        for k in range(n_craft):
+        def project(k):    # member k's reference on the path
             pr = path.project(pos + rotate(offsets[k], psi))
             self.s_of_sigma[k], d_of_sigma[k] = pr.s, pr.d
             valid[k] = pr.status == OK
+
+        each_craft(project, n_craft)
         start = int(np.searchsorted(sigma, profile.s_start - 1e-12))
         # V_c starts on a table point, so that every member starts exactly in its slot
         self.profile = profile = replace(profile, s_start=float(sigma[start]))
@@ -171,20 +186,19 @@ class References:
         self._next_break = np.c_[self.breaks, np.full(n_craft, np.inf)]   # breaks[r, before], never past the end
         n_nodes = M + 2 * nb
         self.d_exact = np.empty((n_craft, n_nodes))
-        self._d_approx, self._approx_knots = None, []
+        self._d_approx = None
         self.u_r = np.empty((n_craft, n_nodes))
         # kappa at the nodes as the path segment each lies on (the side a break names): 1 byte, not 8
         self.segment = np.empty((n_craft, n_nodes), np.min_scalar_type(len(path.segments)))
         inner = path.switch_points[1:-1]
         kappa_sig, kappa_sw = path.curvature(sig), path.curvature(sig[at_switch], side="left")   # V_c's
-        for k in range(n_craft):
+        def tabulate(k):     # craft k's row of every table; its approximation's knots
             sk, dk = own_s(k), d_of_sigma[k, start:]
             xk, left = self.craft_nodes(k)
             x_in = np.clip(xk, 0.0, path.length)
             self.segment[k] = np.where(left, np.searchsorted(inner, x_in, side="left"),
                                        np.searchsorted(inner, x_in, side="right"))
             knots = self._knots(sig, sk, sigma_knots)
-            self._approx_knots.append((np.interp(knots, sig, sk), np.interp(knots, sig, dk)))
             if self.cfg.speed == "rigid":
                 # the slot's speed jumps at V_c's switch points: both sides are samples there
                 ratio_r = slot_speed_ratio(kappa_sig, *self.offsets[k])
@@ -196,6 +210,9 @@ class References:
                 g_sig = 1.0 - path.curvature(np.clip(sk, 0, path.length)) * dk
                 self.u_r[k] = np.interp(xk, sk, self._speed_at_knots(sig, g_sig, u_c, knots, T))
             self.d_exact[k] = np.interp(xk, sk, dk)
+            return np.interp(knots, sig, sk), np.interp(knots, sig, dk)
+
+        self._approx_knots = each_craft(tabulate, n_craft)
         self.d_ref = self.d_exact if self.cfg.offset == "exact" else self.d_approx
 
     @property
@@ -204,8 +221,12 @@ class References:
         craft's nodes; made on first use (reference.offset=approximated, or a comparison)."""
         if self._d_approx is None:
             self._d_approx = np.empty_like(self.d_exact)
-            for k, (s_kn, d_kn) in enumerate(self._approx_knots):
+
+            def approximate(k):
+                s_kn, d_kn = self._approx_knots[k]
                 self._d_approx[k] = smoothstep(s_kn, d_kn, self.craft_nodes(k)[0])
+
+            each_craft(approximate, len(self._approx_knots))
             _read_only(self._d_approx)
         return self._d_approx
 
