@@ -227,3 +227,22 @@ def test_the_last_tables_are_reused_for_equal_inputs_only_and_are_read_only():
             table[0, 0] = 1.0
     reference.forget()
     assert validate(RunConfig()).refs is not c
+
+
+def test_tables_made_on_threads_equal_the_tables_made_in_one(monkeypatch):
+    """Craft by craft on 3 threads or on 1 (each_craft): the same tables, bit for bit,
+    the approximation's knots in craft order included."""
+    from hoverform import reference
+    from hoverform.config import ReferenceConfig
+
+    cfg = RunConfig(scenario=scenarios.get("scaling"), formation=FormationConfig(kind="wedge", size=15, spacing=0.6),
+                    reference=ReferenceConfig(offset="approximated"))
+    made = []
+    for threads in (1, 3):
+        monkeypatch.setattr(reference, "THREADS", threads)
+        reference.forget()
+        made.append(validate(cfg).refs)
+    one, many = made
+    for name in ("s_of_sigma", "d_exact", "d_approx", "u_r", "segment", "breaks"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(many, name), err_msg=name)
+    reference.forget()
