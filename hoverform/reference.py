@@ -43,7 +43,7 @@ GRID = 0.002      # m, finest table resolution along each craft's own arc length
 MAX_CELLS = 8000  # table cells per craft at most: long (scaled) paths get a coarser grid
 REFERENCE_STEP = 10  # every 10th sample of each reference path is kept for plots and logs
 THREADS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
-# threads that make the tables, craft by craft (1024 members on 2 cores: validate 25-33 % faster)
+# threads that make the tables, craft by craft (1024 members on 2 cores: validate 25-30 % faster)
 
 
 def each_craft(fn, n: int) -> list:
@@ -133,6 +133,7 @@ class References:
         self.s_of_sigma = np.empty((n_craft, len(sigma)))
         d_of_sigma = np.empty((n_craft, len(sigma)))       # lateral offsets: make the tables, not kept
         valid = np.empty((n_craft, len(sigma)), bool)
+
         def project(k):    # member k's reference on the path
             pr = path.project(pos + rotate(offsets[k], psi))
             self.s_of_sigma[k], d_of_sigma[k] = pr.s, pr.d
