@@ -134,8 +134,13 @@ class Path:
     def curvature(self, s, side: str = "right"):
         """Signed curvature kappa(s) in 1/m (> 0 turning left); at a switch point the
         value of the segment after it (``side="right"``) or before it (``"left"``)."""
+        return self._kappa[self.segment_index(s, side)]
+
+    def segment_index(self, s, side: str = "right"):
+        """Index of the segment holding arc length s (m); at a switch point the segment after
+        it (``side="right"``) or before it (``"left"``)."""
         s_arr = self._locate(s)[0]
-        return self._kappa[np.searchsorted(self.switch_points[1:-1], s_arr, side=side)]
+        return np.searchsorted(self.switch_points[1:-1], s_arr, side=side)
 
     @property
     def segment_curvatures(self) -> np.ndarray:

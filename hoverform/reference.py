@@ -154,7 +154,7 @@ class References:
         self._reference_sd = [(s[v][::REFERENCE_STEP].copy(), d[v][::REFERENCE_STEP].copy())   # not views
                               for s, d, v in zip(self.s_of_sigma, d_of_sigma, valid)]
         _read_only(self.sigma, self.s_of_sigma, self.offsets, self.s_lo, self.breaks, self._flat_breaks,
-                   self._next_break, self.d_exact, self.u_r, self.segment, *self._start,
+                   self._around, self.d_exact, self.u_r, self.segment, *self._start,
                    *(a for sd in self._reference_sd for a in sd))
 
     # -- tables ------------------------------------------------------------------
@@ -184,21 +184,20 @@ class References:
         for k, b in enumerate(breaks):
             self.breaks[k, :2 * len(b)] = np.repeat(b, 2)
         self._flat_breaks = (self.breaks + self._row_shift(np.arange(n_craft))[:, None]).ravel()
-        self._next_break = np.c_[self.breaks, np.full(n_craft, np.inf)]   # breaks[r, before], never past the end
+        # (-inf, breaks, +inf) per craft: the breaks either side of a look-up at [r, before] and [r, before + 1]
+        self._around = np.c_[np.full(n_craft, -np.inf), self.breaks, np.full(n_craft, np.inf)]
         n_nodes = M + 2 * nb
         self.d_exact = np.empty((n_craft, n_nodes))
         self._d_approx = None
         self.u_r = np.empty((n_craft, n_nodes))
         # kappa at the nodes as the path segment each lies on (the side a break names): 1 byte, not 8
         self.segment = np.empty((n_craft, n_nodes), np.min_scalar_type(len(path.segments)))
-        inner = path.switch_points[1:-1]
         kappa_sig, kappa_sw = path.curvature(sig), path.curvature(sig[at_switch], side="left")   # V_c's
         def tabulate(k):     # craft k's row of every table; its approximation's knots
             sk, dk = own_s(k), d_of_sigma[k, start:]
             xk, left = self.craft_nodes(k)
             x_in = np.clip(xk, 0.0, path.length)
-            self.segment[k] = np.where(left, np.searchsorted(inner, x_in, side="left"),
-                                       np.searchsorted(inner, x_in, side="right"))
+            self.segment[k] = np.where(left, path.segment_index(x_in, side="left"), path.segment_index(x_in))
             knots = self._knots(sig, sk, sigma_knots)
             if self.cfg.speed == "rigid":
                 # the slot's speed jumps at V_c's switch points: both sides are samples there
@@ -301,10 +300,8 @@ class References:
         j = i + before
         # nodes j and j + 1 without a stored node table: the last node below x is the larger of
         # the uniform node i and the break before x, the next one the smaller of the two after
-        u = lo + self.grid * i
-        b = self._next_break
-        x0 = np.maximum(u, np.where(before > 0, b[r, np.maximum(before - 1, 0)], -np.inf))
-        x1 = np.minimum(lo + self.grid * (i + 1), b[r, before])
+        x0 = np.maximum(lo + self.grid * i, self._around[r, before])
+        x1 = np.minimum(lo + self.grid * (i + 1), self._around[r, before + 1])
         dx = x1 - x0
         f = np.where(dx > 0.0, (x - x0) / np.where(dx > 0.0, dx, 1.0), 0.0)
         return r, j, f
