@@ -10,7 +10,7 @@ What a job's run holds
 ----------------------
 - params: the resolved job config (``config.yaml``) flattened to dotted keys
   (``mpc.n_points``); lists and mappings as JSON text. A value longer than
-  MLflow's limit is cut with a ``...(N chars, sha XXXXXXXX)`` suffix and its key
+  MLflow's limit is cut with a ``...(N chars, sha H)`` (H: 8 hex digits of the value's hash) suffix and its key
   is listed in the ``bench.truncated_params`` tag (the whole config is the
   ``config.yaml`` artifact).
 - metrics: every numeric figure of ``result.json`` (booleans and null figures are
