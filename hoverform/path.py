@@ -87,6 +87,7 @@ class Path:
         for seg in self.segments[:-1]:
             poses.append(tuple(float(v) for v in advance(*poses[-1], seg.curvature, seg.length)))
         self._x0, self._y0, self._psi0 = (np.array(c) for c in zip(*poses))
+        self._x1, self._y1, _ = advance(self._x0, self._y0, self._psi0, self._kappa, self._lengths)   # segment ends
 
     @classmethod
     def from_dubins(cls, dubins: DubinsPath, lead_in: float, lead_out: float) -> "Path":
@@ -172,7 +173,7 @@ class Path:
     # --- projection -----------------------------------------------------
 
     def _candidates(self, p, lo_s, hi_s):
-        """Nearest-point candidates of points p (n, 2) on every segment
+        """Nearest-point candidates of points p (2, n: x and y rows) on every segment
         restricted to [lo_s, hi_s] (n,), as arrays (m, n), one row per candidate: arc length s,
         distance, slip (|along-track offset| of p from the candidate, 0 at a
         true foot point) and at_centre (p at the centre of the candidate's arc)."""
@@ -182,27 +183,85 @@ class Path:
         searched = np.flatnonzero(~empties.all(axis=0)) if not empties.all() else np.arange(1)
         ts, centres, seg = [], [], []      # per candidate: local arc length, at_centre, segment
         for i in searched:
-            s0, length, kappa = s0s[i], lengths[i], self._kappa[i]
-            lo = np.minimum(np.maximum(lo_s - s0, 0.0), length)
-            hi = np.minimum(np.maximum(hi_s - s0, 0.0), length)
-            x0, y0, psi0 = self._x0[i], self._y0[i], self._psi0[i]
-            if kappa == 0.0:
-                along = (p[:, 0] - x0) * math.cos(psi0) + (p[:, 1] - y0) * math.sin(psi0)
-                t, c = [np.minimum(np.maximum(along, lo), hi)], [np.zeros(len(p), bool)]
-            else:
-                t, c = _arc_candidates(p, x0, y0, psi0, kappa, lo, hi, self.tol)
+            t, c = self._segment_candidates(i, p, lo_s, hi_s)
             ts += t
             centres += c
             seg += [i] * len(t)
-        seg = np.array(seg)
-        t, empty = np.stack(ts), empties.T[seg]      # (m, n): one row per candidate
+        seg = np.array(seg)[:, None]
+        empty = empties.T[seg[:, 0]]                 # (m, n): one row per candidate
+        s, dist, slip = self._measure(p, seg, np.stack(ts), empty)
+        return s, dist, slip, np.stack(centres) & ~empty
+
+    def _candidates_whole(self, p):
+        """``_candidates`` on the whole path, computed only where a nearest point can be: for
+        each point, on the segments within 2 tol of its nearest (``_segment_distances``). The
+        other candidates are left out (distance inf): none of them is within tol of the nearest,
+        so ``_search`` picks the same one, bit for bit, as from every candidate."""
+        n = p.shape[1]
+        dist = self._segment_distances(p)
+        kept = dist <= dist.min(axis=0) + 2.0 * self.tol       # (segments, n)
+        # [0, length] for every point: a segment's end candidates are the same for all of them
+        lo_s, hi_s = np.zeros(1), np.full(1, self.length)
+        rows = []
+        for i in np.flatnonzero(kept.any(axis=1)):
+            at = np.flatnonzero(kept[i])
+            q = p[:, at]
+            t, c = self._segment_candidates(i, q, lo_s, hi_s)
+            for r in range(len(t)):      # into full rows: points not searched here get no candidate
+                s, d, slip = self._measure(q, i, t[r][None, :], False)
+                row = np.zeros(n), np.full(n, np.inf), np.full(n, np.inf), np.zeros(n, bool)
+                row[0][at], row[1][at], row[2][at], row[3][at] = s[0], d[0], slip[0], c[r]
+                rows.append(row)
+        return tuple(np.stack(col) for col in zip(*rows))
+
+    def _segment_candidates(self, i, p, lo_s, hi_s):
+        """Candidate local arc lengths on segment i of points p (2, n) within [lo_s, hi_s] (n,) or
+        (1,) (a list of rows (n,) or (1,), NaN where a point has none) and their at_centre rows (n,)."""
+        s0, length, kappa = self.switch_points[i], self._lengths[i], self._kappa[i]
+        lo = np.minimum(np.maximum(lo_s - s0, 0.0), length)
+        hi = np.minimum(np.maximum(hi_s - s0, 0.0), length)
+        x0, y0, psi0 = self._x0[i], self._y0[i], self._psi0[i]
+        if kappa == 0.0:
+            along = (p[0] - x0) * math.cos(psi0) + (p[1] - y0) * math.sin(psi0)
+            return [np.minimum(np.maximum(along, lo), hi)], [np.zeros(p.shape[1], bool)]
+        return _arc_candidates(p, x0, y0, psi0, kappa, lo, hi, self.tol)
+
+    def _measure(self, p, seg, t, empty):
+        """Arc length s, distance to p (2, n) and slip of candidates at local arc length t (m, n or 1) on
+        segment(s) seg (an index, or one per row (m, 1)); NaN t (no candidate) and ``empty``
+        rows get distance inf."""
         missing = np.isnan(t)                        # a candidate outside [lo, hi] (t is never inf)
         t = np.where(missing, 0.0, t)
-        col = lambda a: a[seg, None]  # noqa: E731 - a segment's constant down its candidates' rows
-        x, y, psi = advance(col(self._x0), col(self._y0), col(self._psi0), col(self._kappa), t)
-        ex, ey = p[:, 0] - x, p[:, 1] - y
-        return (np.minimum(col(s0s) + t, self.length), np.where(missing | empty, np.inf, np.hypot(ex, ey)),
-                np.abs(ex * np.cos(psi) + ey * np.sin(psi)), np.stack(centres) & ~empty)
+        x, y, psi = advance(self._x0[seg], self._y0[seg], self._psi0[seg], self._kappa[seg], t)
+        ex, ey = p[0] - x, p[1] - y
+        return (np.minimum(self.switch_points[seg] + t, self.length),
+                np.where(missing | empty, np.inf, np.hypot(ex, ey)), np.abs(ex * np.cos(psi) + ey * np.sin(psi)))
+
+    def _segment_distances(self, p):
+        """Distance (m) from each point p (2, n) to each whole segment, shape (segments, n),
+        without trigonometry: straights by the clamped foot point; arcs by the circle where p
+        lies within the arc's sweep about its centre, else by the nearer end."""
+        out = np.empty((len(self._kappa), p.shape[1]))
+        px, py = p
+        for i, kappa in enumerate(self._kappa):
+            x0, y0, psi0, length = self._x0[i], self._y0[i], self._psi0[i], self._lengths[i]
+            if kappa == 0.0:
+                c, s = math.cos(psi0), math.sin(psi0)
+                ex, ey = px - x0, py - y0
+                t = np.minimum(np.maximum(ex * c + ey * s, 0.0), length)
+                out[i] = _norm(ex - t * c, ey - t * s)
+                continue
+            x1, y1 = self._x1[i], self._y1[i]
+            cx, cy = x0 - math.sin(psi0) / kappa, y0 + math.cos(psi0) / kappa
+            vx, vy = px - cx, py - cy
+            sign, sweep = math.copysign(1.0, kappa), abs(kappa) * length
+            past_start = sign * ((x0 - cx) * vy - (y0 - cy) * vx) >= 0.0    # p's angle is at or past the start's
+            before_end = sign * (vx * (y1 - cy) - vy * (x1 - cx)) >= 0.0    # ... and at or before the end's
+            inside = (sweep >= 2.0 * math.pi or (past_start & before_end if sweep <= math.pi
+                                                  else past_start | before_end))
+            out[i] = np.where(inside, np.abs(_norm(vx, vy) - 1.0 / abs(kappa)),
+                              np.minimum(_norm(px - x0, py - y0), _norm(px - x1, py - y1)))
+        return out
 
     def _distance_rises(self, p, s_a, s_b, level):
         """True where the distance to p exceeds ``level`` somewhere strictly
@@ -222,7 +281,10 @@ class Path:
         Two near candidates are two nearest points (NOT_UNIQUE) only if the
         distance rises by more than tol between them.
         """
-        s_all, dist_all, slip_all, centre_all = self._candidates(p, lo_s, hi_s)
+        xy = np.ascontiguousarray(p.T)       # x and y rows: NumPy's fast loops want contiguous operands
+        whole = np.all(lo_s <= 0.0) and np.all(hi_s >= self.length)
+        s_all, dist_all, slip_all, centre_all = (self._candidates_whole(xy) if whole
+                                                 else self._candidates(xy, lo_s, hi_s))
         dist = np.min(dist_all, axis=0)
         near = dist_all <= dist + self.tol
         best = np.argmin(np.where(near, slip_all, np.inf), axis=0)
@@ -236,7 +298,7 @@ class Path:
                 rises = self._distance_rises(p[check], s[check], s_all[j, check], dist[check] + self.tol)
                 status[check[rises]] = NOT_UNIQUE
         x, y, psi = self.pose(s)
-        ex, ey = p[:, 0] - x, p[:, 1] - y
+        ex, ey = xy[0] - x, xy[1] - y
         along = ex * np.cos(psi) + ey * np.sin(psi)
         status[(s <= self.tol) & (along < -self.tol)] = BEFORE_START
         status[(s >= self.length - self.tol) & (along > self.tol)] = AFTER_END
@@ -308,8 +370,13 @@ class Path:
         return float(proj.s[0]), float(proj.d[0])
 
 
+def _norm(x, y):
+    """sqrt(x^2 + y^2): hypot's speed is that of a scalar loop; no overflow at path scales."""
+    return np.sqrt(x * x + y * y)
+
+
 def _arc_candidates(p, x0, y0, psi0, kappa, lo, hi, tol):
-    """Candidate local arc lengths on one arc for points p, within [lo, hi]:
+    """Candidate local arc lengths on one arc for points p (2, n), within [lo, hi]:
     the first point at the angle of p about the centre (NaN if outside), a
     second one a full turn later (NaN if outside), and both ends; with the
     flag of points within tol of the arc's centre (every arc point equally near).
@@ -318,7 +385,7 @@ def _arc_candidates(p, x0, y0, psi0, kappa, lo, hi, tol):
     rho = 1.0 / abs(kappa)
     sign = math.copysign(1.0, kappa)
     cx, cy = x0 - math.sin(psi0) / kappa, y0 + math.cos(psi0) / kappa
-    rx, ry = p[:, 0] - cx, p[:, 1] - cy
+    rx, ry = p[0] - cx, p[1] - cy
     phi_lo = psi0 - sign * 0.5 * math.pi + kappa * lo  # angle about the centre at lo
     turn = np.mod(sign * (np.arctan2(ry, rx) - phi_lo), 2.0 * math.pi)
     first = lo + turn * rho

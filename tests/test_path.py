@@ -365,3 +365,44 @@ def test_windowed_equals_global_where_unambiguous(thesis):
     local = thesis.project(pts, s_guess=s + rng.uniform(-0.3, 0.3, 1000), window=0.5)
     assert np.all(local.status == OK)
     assert np.abs(local.s - s).max() < 1e-9 and np.abs(local.d - d).max() < 1e-9
+
+
+# --- the whole-path search skips the segments no nearest point lies on ------
+
+def _loop_path():
+    """Arcs of every sweep class: under a half turn, over one, and over a full turn."""
+    return Path((0.0, 0.0, 0.3), (Segment("L", 2.0, 0.5), Segment("S", 1.0, 0.0), Segment("R", 9.0, -0.8),
+                                  Segment("L", 14.0, 0.5), Segment("S", 2.0, 0.0)))
+
+
+@pytest.mark.parametrize("path", [THESIS, u_turn(), _loop_path()], ids=["thesis", "u_turn", "loops"])
+def test_segment_distances_agree_with_dense_samples(path):
+    rng = np.random.default_rng(17)
+    lo, hi = path.sample(400).min(axis=0) - 3.0, path.sample(400).max(axis=0) + 3.0
+    pts = rng.uniform(lo, hi, size=(400, 2))
+    cheap = path._segment_distances(np.ascontiguousarray(pts.T))
+    for i, (s0, s1) in enumerate(zip(path.switch_points[:-1], path.switch_points[1:])):
+        dense = path.position(np.linspace(s0, s1, 20_001))
+        brute = np.min(np.hypot(dense[:, None, 0] - pts[:, 0], dense[:, None, 1] - pts[:, 1]), axis=0)
+        step = (s1 - s0) / 20_000
+        assert np.all(cheap[i] <= brute + 1e-12) and np.all(brute <= cheap[i] + step)
+
+
+@pytest.mark.parametrize("path", [THESIS, u_turn(), _loop_path()], ids=["thesis", "u_turn", "loops"])
+def test_whole_path_search_equals_the_search_over_every_candidate(path, monkeypatch):
+    rng = np.random.default_rng(23)
+    n = 3000
+    s = rng.uniform(-0.5, path.length + 0.5, n)
+    pts = path.to_world(np.clip(s, 0.0, path.length), rng.normal(0.0, rng.choice([0.05, 1.0, 3.0], n)))
+    pts[:40] = path.to_world(path.switch_points[rng.integers(0, len(path.switch_points), 40)],
+                             rng.normal(0.0, 1.0, 40))                    # beside switch points: ties
+    centres = [(x0 - math.sin(h) / k, y0 + math.cos(h) / k)
+               for x0, y0, h, k in zip(path._x0, path._y0, path._psi0, path.segment_curvatures) if k]
+    pts[40:60] = np.array(centres)[rng.integers(0, len(centres), 20)] + rng.normal(0.0, 1e-12, (20, 2))
+    pruned = path.project(pts)
+    monkeypatch.setattr(Path, "_candidates_whole",
+                        lambda self, xy: self._candidates(xy, np.zeros(xy.shape[1]), np.full(xy.shape[1], self.length)))
+    every = path.project(pts)
+    assert np.array_equal(pruned.s, every.s) and np.array_equal(pruned.d, every.d, equal_nan=True)
+    assert np.array_equal(pruned.status, every.status)
+    assert {OK, NOT_UNIQUE} <= set(pruned.status.tolist())
