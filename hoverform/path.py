@@ -195,24 +195,28 @@ class Path:
     def _candidates_whole(self, p):
         """``_candidates`` on the whole path, computed only where a nearest point can be: for
         each point, on the segments within 2 tol of its nearest (``_segment_distances``). The
-        other candidates are left out (distance inf): none of them is within tol of the nearest,
-        so ``_search`` picks the same one, bit for bit, as from every candidate."""
+        other candidates are left out: none of them is within tol of the nearest, so ``_search``
+        picks the same one, bit for bit, as from every candidate. Each point's candidates keep
+        their order (segment, then row) at the top of its column; the rows below are empty."""
         n = p.shape[1]
         dist = self._segment_distances(p)
         kept = dist <= dist.min(axis=0) + 2.0 * self.tol       # (segments, n)
         # [0, length] for every point: a segment's end candidates are the same for all of them
         lo_s, hi_s = np.zeros(1), np.full(1, self.length)
-        rows = []
+        found, row = [], np.zeros(n, int)       # each point's candidates fill its column from the top
         for i in np.flatnonzero(kept.any(axis=1)):
             at = np.flatnonzero(kept[i])
             q = p[:, at]
             t, c = self._segment_candidates(i, q, lo_s, hi_s)
-            for r in range(len(t)):      # into full rows: points not searched here get no candidate
-                s, d, slip = self._measure(q, i, t[r][None, :], False)
-                row = np.zeros(n), np.full(n, np.inf), np.full(n, np.inf), np.zeros(n, bool)
-                row[0][at], row[1][at], row[2][at], row[3][at] = s[0], d[0], slip[0], c[r]
-                rows.append(row)
-        return tuple(np.stack(col) for col in zip(*rows))
+            for r in range(len(t)):
+                found.append((row[at], at, *(v[0] for v in self._measure(q, i, t[r][None, :], False)), c[r]))
+                row[at] += 1
+        m = int(row.max())     # rows below a column's candidates: none (distance inf)
+        out = np.zeros((m, n)), np.full((m, n), np.inf), np.full((m, n), np.inf), np.zeros((m, n), bool)
+        for r, at, *values in found:
+            for table, v in zip(out, values):
+                table[r, at] = v
+        return out
 
     def _segment_candidates(self, i, p, lo_s, hi_s):
         """Candidate local arc lengths on segment i of points p (2, n) within [lo_s, hi_s] (n,) or
@@ -299,10 +303,11 @@ class Path:
                 status[check[rises]] = NOT_UNIQUE
         x, y, psi = self.pose(s)
         ex, ey = xy[0] - x, xy[1] - y
-        along = ex * np.cos(psi) + ey * np.sin(psi)
+        cos, sin = np.cos(psi), np.sin(psi)
+        along = ex * cos + ey * sin
         status[(s <= self.tol) & (along < -self.tol)] = BEFORE_START
         status[(s >= self.length - self.tol) & (along > self.tol)] = AFTER_END
-        d = -ex * np.sin(psi) + ey * np.cos(psi)
+        d = -ex * sin + ey * cos
         return Projection(s, np.where(np.isfinite(dist), d, np.nan), status)
 
     def project(self, xy, s_guess=None, window=None) -> Projection:
