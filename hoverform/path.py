@@ -209,13 +209,13 @@ class Path:
             q = p[:, at]
             t, c = self._segment_candidates(i, q, lo_s, hi_s)
             for r in range(len(t)):
-                found.append((row[at], at, *(v[0] for v in self._measure(q, i, t[r][None, :], False)), c[r]))
+                found.append((row[at] * n + at, *(v[0] for v in self._measure(q, i, t[r][None, :], False)), c[r]))
                 row[at] += 1
         m = int(row.max())     # rows below a column's candidates: none (distance inf)
         out = np.zeros((m, n)), np.full((m, n), np.inf), np.full((m, n), np.inf), np.zeros((m, n), bool)
-        for r, at, *values in found:
+        for flat, *values in found:
             for table, v in zip(out, values):
-                table[r, at] = v
+                table.ravel()[flat] = v
         return out
 
     def _segment_candidates(self, i, p, lo_s, hi_s):
