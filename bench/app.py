@@ -110,7 +110,7 @@ def _sweep(hydra, args, config_name: str) -> int:
     sweep_dir.mkdir(parents=True, exist_ok=True)
     OmegaConf.save(master, sweep_dir / records.MULTIRUN_FILE)
     callbacks.on_multirun_start(config=master, config_name=config_name)
-    if sw.parallel:         # the jobs run in other processes: the validation's last tables are not theirs
+    if sw.parallel:         # the jobs run in other processes (they map large tables from disk): free these
         from hoverform import reference
         reference.forget()
     batch = master.hydra.sweeper.get("max_batch_size") or n

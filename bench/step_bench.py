@@ -38,9 +38,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import tempfile
 import time
 import warnings
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -64,22 +67,47 @@ def _config(case: str, steps: int):
     return RunConfig(**kw)
 
 
+@contextmanager
+def _env(**values):
+    """Environment variables set for the block, restored after it."""
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def closed_loop(case: str, steps: int):
-    """(setup, result, calls, (tables s, build s)): our fastest controller in the closed loop,
-    every solve recorded; setup split into validation (its reference tables) and the build
-    (OCP + solver), which is a bench job's whole setup when its sweep validated it in-process."""
+    """(setup, result, calls, setup times): our fastest
+    controller in the closed loop, every solve recorded. Setup: validation with its reference
+    tables made anew (the disk cache pointed at an empty folder), validation again in a
+    process that finds them on disk (large tables only: ``reference.DISK_MIN``), and the
+    build (OCP + solver). A job's setup is the last two; the build alone when its sweep
+    validated it in-process."""
     from hoverform import reference
     from hoverform.loop import ClosedLoop
     from hoverform.plant import Plant
     from hoverform.run import build, initial_state, validate
 
     cfg = _config(case, steps)
-    reference.forget()          # tables built here, not kept from an earlier case
-    t0 = time.perf_counter()
-    checked = validate(cfg)
-    t1 = time.perf_counter()
-    su = build(checked)
-    setup_s = (t1 - t0, time.perf_counter() - t1)
+    with tempfile.TemporaryDirectory() as tmp, _env(HOVERFORM_CACHE=tmp):
+        reference.forget()          # tables made here, not kept from an earlier case or run
+        t0 = time.perf_counter()
+        validate(cfg)
+        t1 = time.perf_counter()
+        reference.forget()          # as a new process: from disk if they are large
+        checked = validate(cfg)
+        t2 = time.perf_counter()
+    su = build(checked)             # in the user's cache: compiled code is reused as in a job
+    refs = checked.refs
+    setup_s = {"setup_s": time.perf_counter() - t1, "setup_tables_s": t1 - t0, "setup_tables_disk_s": t2 - t1,
+               "setup_build_s": time.perf_counter() - t2,
+               "tables_on_disk": len(refs.offsets) * len(refs.sigma) >= reference.DISK_MIN}
     solver, calls = su.controller.solver, []
     inner = solver.solve
 
@@ -315,8 +343,7 @@ def run_case(case: str, steps: int, replay: int, craft: int) -> dict:
     ours_solve = vc.solve_time.to_numpy()[1:]
     out = {"case": CASES[case]["name"], "status": s["status"], "reached_end": s["reached_end"],
            "n_steps": s["n_steps"], "formation_err_max_m": s["formation_err_max_m"],
-           "setup_s": sum(setup_s), "setup_tables_s": setup_s[0], "setup_build_s": setup_s[1],
-           "rows": {}}
+           **setup_s, "rows": {}}
     out["rows"]["ours: controller step (rti_daqp)"] = {"per_step": list(ours_step), "note": "measurement to inputs"}
     out["rows"]["ours: solve (rti_daqp)"] = {"per_step": list(ours_solve), "note": "linearise + QPs"}
     out["rows"]["floor: DAQP on the same QPs"] = floor(su, calls, replay)
@@ -330,9 +357,10 @@ def table(res: dict) -> str:
     ref = _stats(res["rows"]["ours: controller step (rti_daqp)"]["per_step"])[0]
     lines = [f"### {res['case']}: status {res['status']}, reached end {res['reached_end']}, "
              f"{res['n_steps']} steps, max formation error {res['formation_err_max_m']:.4f} m, "
-             f"setup {res['setup_s']:.1f} s (reference tables {res['setup_tables_s']:.1f} s, "
-             f"then OCP + solver {res['setup_build_s']:.2f} s: a bench job's setup under the basic "
-             "launcher, whose sweep validation made the tables)", "",
+             f"setup {res['setup_s']:.2f} s (validation {res['setup_tables_disk_s']:.2f} s, its reference "
+             f"tables {'mapped from disk' if res['tables_on_disk'] else 'made anew (small: not kept on disk)'}, "
+             f"then OCP + solver {res['setup_build_s']:.2f} s); the first run's validation, making the tables, "
+             f"{res['setup_tables_s']:.1f} s", "",
              "| what | median (ms) | max (ms) | × our step | notes |", "|---|---|---|---|---|"]
     for name, row in res["rows"].items():
         med, mx = _stats(row["per_step"])

@@ -19,12 +19,10 @@ from pathlib import Path
 
 import casadi as ca
 
+from .disk import cache_dir
+
 FLAGS = ("-O2", "-fPIC", "-shared")
 _warned = False
-
-
-def cache_dir() -> Path:
-    return Path(os.environ.get("HOVERFORM_CACHE", Path.home() / ".cache" / "hoverform"))
 
 
 def compiler() -> str | None:

@@ -29,11 +29,15 @@ zero progress speed, spec 5). Units: m, m/s.
 from __future__ import annotations
 
 import os
+import pickle
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
+from pathlib import Path as FilePath
 
 import numpy as np
 
+from . import disk
 from .config import ReferenceConfig
 from .errors import ArgumentError
 from .formation import Formation, rotate
@@ -44,6 +48,12 @@ MAX_CELLS = 8000  # table cells per craft at most: long (scaled) paths get a coa
 REFERENCE_STEP = 10  # every 10th sample of each reference path is kept for plots and logs
 THREADS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
 # threads that make the tables, craft by craft (1024 members on 2 cores: validate 25-30 % faster)
+DISK_MIN = 1_000_000
+"""Tables of at least this many craft x samples (from about 130 members on the scaling path: a
+second or more to make) are kept on disk too (:mod:`hoverform.disk`): a later process (a
+sweep's workers, the next run) maps them instead of making them again."""
+DISK_BYTES = 2 * 1024 ** 3
+"""Reference tables kept on disk at most (bytes); the least recently used go first."""
 
 
 def each_craft(fn, n: int) -> list:
@@ -153,9 +163,14 @@ class References:
         self._start = self.s_of_sigma[:, start].copy(), d_of_sigma[:, start].copy()
         self._reference_sd = [(s[v][::REFERENCE_STEP].copy(), d[v][::REFERENCE_STEP].copy())   # not views
                               for s, d, v in zip(self.s_of_sigma, d_of_sigma, valid)]
+        self._freeze()
+
+    def _freeze(self) -> None:
+        """Make every table read-only: they may be shared by several runs (``build``)."""
         _read_only(self.sigma, self.s_of_sigma, self.offsets, self.s_lo, self.breaks, self._flat_breaks,
                    self._around, self.d_exact, self.u_r, self.segment, *self._start,
-                   *(a for sd in self._reference_sd for a in sd))
+                   *(a for sd in self._reference_sd for a in sd), *(a for kn in self._approx_knots for a in kn),
+                   *(() if self._d_approx is None else (self._d_approx,)))
 
     # -- tables ------------------------------------------------------------------
     def _tabulate(self, sigma_knots: np.ndarray, start: int, d_of_sigma: np.ndarray) -> None:
@@ -419,6 +434,8 @@ def kink_dips(path: Path, formation: Formation, cfg: ReferenceConfig, drag_per_m
 
 
 _LAST: list = []     # [(inputs, References)]: the tables built last (``build``)
+_CODE: list = []     # the digest of the modules that make the tables (``_disk_file``)
+_SOURCES = ("reference.py", "path.py", "dubins.py", "formation.py", "disk.py")
 
 
 def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: float,
@@ -432,22 +449,66 @@ def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: fl
     The tables built last are returned again for the same inputs (by value; their
     arrays are read-only): a sweep validates every job before it starts, and a job
     run in the same process then does not build them a second time. :func:`forget`
-    lets them go.
+    lets them go. Large tables (``DISK_MIN``) are kept on disk as well, under a digest of
+    the inputs, of the code that makes them and of NumPy's version, and mapped back by
+    any later process: the same tables, bit for bit.
     """
     key = (path.start_pose, path.segments, formation, cfg, float(lead_in), float(dubins_length),
            float(lead_out), None if drag_per_m is None else float(drag_per_m), GRID, MAX_CELLS, REFERENCE_STEP)
     if _LAST and _LAST[0][0] == key:
         return _LAST[0][1]
     forget()            # the old tables are not held while the new ones are made
-    refs = _build(path, formation, cfg, lead_in=lead_in, dubins_length=dubins_length, lead_out=lead_out,
-                  drag_per_m=drag_per_m)
+    file = _disk_file(key)
+    refs = _from_disk(file)
+    if refs is None:
+        refs = _build(path, formation, cfg, lead_in=lead_in, dubins_length=dubins_length, lead_out=lead_out,
+                      drag_per_m=drag_per_m)
+        if len(refs.offsets) * len(refs.sigma) >= DISK_MIN:
+            _to_disk(refs, file)
     _LAST.append((key, refs))
     return refs
 
 
 def forget() -> None:
-    """Drop the tables that :func:`build` keeps (e.g. before other processes run the jobs)."""
+    """Drop the tables that :func:`build` keeps in memory (e.g. before other processes run
+    the jobs; they find large tables on disk)."""
     _LAST.clear()
+
+
+def _disk_file(key) -> FilePath:
+    """Where the tables of ``key`` (``build``'s inputs) are kept on disk."""
+    if not _CODE:
+        here = FilePath(__file__).parent
+        _CODE.append(disk.digest(*((here / f).read_bytes() for f in _SOURCES), np.__version__))
+    formation = key[2]
+    parts = (*key[:2], *key[3:], formation.offsets.shape, formation.offsets.tobytes(), formation.names, _CODE[0])
+    return disk.cache_dir() / "tables" / f"{disk.digest(*parts)}.tables"
+
+
+def _from_disk(file: FilePath) -> References | None:
+    """The tables kept in ``file``, or None (absent; unreadable: warned, made again)."""
+    if not file.exists():
+        return None
+    try:
+        refs = disk.load(file)
+        if not isinstance(refs, References):
+            raise ValueError(f"holds a {type(refs).__name__}")
+    except (OSError, ValueError, EOFError, pickle.UnpicklingError, AttributeError, ImportError) as exc:
+        warnings.warn(f"hoverform: reference tables {file} unreadable ({exc}); making them again",
+                      RuntimeWarning, stacklevel=3)
+        return None
+    refs._freeze()          # arrays pickled in band (small views) come back writeable
+    return refs
+
+
+def _to_disk(refs: References, file: FilePath) -> None:
+    """Keep ``refs`` in ``file`` (then at most DISK_BYTES of tables); a failure only warns."""
+    try:
+        disk.save(refs, file)
+        disk.prune(file.parent, DISK_BYTES, keep=file)
+    except OSError as exc:
+        warnings.warn(f"hoverform: could not keep the reference tables on disk ({exc})", RuntimeWarning,
+                      stacklevel=3)
 
 
 def _build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: float,
