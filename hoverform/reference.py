@@ -86,8 +86,9 @@ def smoothstep(xk: np.ndarray, yk: np.ndarray, x: np.ndarray) -> np.ndarray:
 def interp_sided(x: np.ndarray, xp: np.ndarray, fp: np.ndarray, left: np.ndarray) -> np.ndarray:
     """np.interp for a non-decreasing xp that repeats an abscissa at a jump: at such an
     x, the value before the jump where ``left`` and after it elsewhere."""
-    j = np.where(left, np.searchsorted(xp, x, side="left"), np.searchsorted(xp, x, side="right")) - 1
-    j = np.clip(j, 0, len(xp) - 2)
+    j = np.searchsorted(xp, x, side="right")
+    j[left] = np.searchsorted(xp, x[left], side="left")
+    j = np.clip(j - 1, 0, len(xp) - 2)
     dx = xp[j + 1] - xp[j]
     t = np.clip(np.where(dx > 0.0, (x - xp[j]) / np.where(dx > 0.0, dx, 1.0), 0.0), 0.0, 1.0)
     return fp[j] + t * (fp[j + 1] - fp[j])
@@ -207,17 +208,18 @@ class References:
         self.u_r = np.empty((n_craft, n_nodes))
         # kappa at the nodes as the path segment each lies on (the side a break names): 1 byte, not 8
         self.segment = np.empty((n_craft, n_nodes), np.min_scalar_type(len(path.segments)))
-        kappa_sig, kappa_sw = path.curvature(sig), path.curvature(sig[at_switch], side="left")   # V_c's
+        seg_sig, seg_sw = path.segment_index(sig), path.segment_index(sig[at_switch], side="left")   # V_c's
         def tabulate(k):     # craft k's row of every table; its approximation's knots
             sk, dk = own_s(k), d_of_sigma[k, start:]
             xk, left = self.craft_nodes(k)
             x_in = np.clip(xk, 0.0, path.length)
-            self.segment[k] = np.where(left, path.segment_index(x_in, side="left"), path.segment_index(x_in))
+            self.segment[k] = path.segment_index(x_in)
+            self.segment[k, left] = path.segment_index(x_in[left], side="left")
             knots = self._knots(sig, sk, sigma_knots)
             if self.cfg.speed == "rigid":
                 # the slot's speed jumps at V_c's switch points: both sides are samples there
-                ratio_r = slot_speed_ratio(kappa_sig, *self.offsets[k])
-                ratio_l = slot_speed_ratio(kappa_sw, *self.offsets[k])
+                ratio = slot_speed_ratio(path.segment_curvatures, *self.offsets[k])     # per segment of V_c's
+                ratio_r, ratio_l = ratio[seg_sig], ratio[seg_sw]
                 xp = np.insert(sk, at_switch, sk[at_switch])
                 fp = np.insert(u_c * ratio_r, at_switch, u_c[at_switch] * ratio_l)
                 self.u_r[k] = interp_sided(xk, xp, fp, left)
@@ -254,12 +256,16 @@ class References:
     def craft_nodes(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Craft k's table nodes (m of its own arc length, sorted) and, per node, whether it is
         the first of a break's two (its value is the one before the break). Made on demand:
-        the uniform grid s_lo + grid i merged with the breaks (stable: a uniform node first)."""
-        nb = self.breaks.shape[1]
-        x = np.r_[self.s_lo[k] + self.grid * np.arange(self.M), self.breaks[k]]
-        first = np.r_[np.zeros(self.M, bool), np.tile([True, False], nb // 2)]
-        order = np.argsort(x, kind="stable")
-        return x[order], first[order]
+        the uniform grid s_lo + grid i merged with the (sorted) breaks, a uniform node first
+        where the two are equal."""
+        uniform, breaks = self.s_lo[k] + self.grid * np.arange(self.M), self.breaks[k]
+        at = np.searchsorted(uniform, breaks, side="right") + np.arange(len(breaks))   # the breaks' places
+        x, first = np.empty(self.M + len(breaks)), np.zeros(self.M + len(breaks), bool)
+        x[at], first[at[::2]] = breaks, True
+        rest = np.ones(len(x), bool)
+        rest[at] = False
+        x[rest] = uniform
+        return x, first
 
     def _row_shift(self, rows: np.ndarray) -> np.ndarray:
         """Offset that puts each craft's breaks in its own band of one sorted array (every
