@@ -1,24 +1,25 @@
 """The on-disk cache: compiled CasADi functions (``codegen``) and large reference tables
 (``reference.build``), in ``$HOVERFORM_CACHE`` or ``~/.cache/hoverform``.
 
-Objects are kept as one file each: a pickle (protocol 5) whose NumPy arrays lie beside it
-out of band, 64-byte aligned. ``load`` maps the file read-only and rebuilds the object on
-the mapped bytes: nothing is copied, the arrays are read-only, and processes that load the
-same file share its pages. Files are written to a temporary name and renamed into place,
-so a reader never sees half a file.
+A cache entry is a folder of named arrays (one ``.npy`` each, no pickles) and a JSON file
+of scalars. ``load`` maps the arrays read-only: nothing is copied, and processes that load
+the same entry share its pages. An entry is written into a temporary folder and renamed
+into place, so a reader never sees half of one.
 """
 
 from __future__ import annotations
 
 import hashlib
-import mmap
+import json
 import os
-import pickle
-import struct
+import shutil
+import tempfile
+import time
 from pathlib import Path
 
-MAGIC = b"HFDISK01"
-ALIGN = 64
+import numpy as np
+
+META = "meta.json"
 
 
 def cache_dir() -> Path:
@@ -34,51 +35,53 @@ def digest(*parts) -> str:
     return h.hexdigest()[:24]
 
 
-def save(obj, file: Path) -> None:
-    """Write ``obj`` to ``file`` (atomically: a temporary file renamed into place)."""
-    buffers: list[pickle.PickleBuffer] = []
-    head = pickle.dumps(obj, protocol=5, buffer_callback=buffers.append)
-    raws = [b.raw() for b in buffers]
-    spans, at = [], 0
-    for raw in raws:
-        spans.append((at, raw.nbytes))
-        at += -(-raw.nbytes // ALIGN) * ALIGN
-    index = pickle.dumps((head, spans), protocol=5)
-    start = -(-(len(MAGIC) + 8 + len(index)) // ALIGN) * ALIGN     # where the buffers begin
-    file.parent.mkdir(parents=True, exist_ok=True)
-    tmp = file.with_name(f"{file.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(MAGIC + struct.pack("<Q", len(index)) + index)
-        for (offset, _), raw in zip(spans, raws):
-            f.seek(start + offset)
-            f.write(raw)
-        f.truncate(start + at)
-    os.replace(tmp, file)
+def save(folder: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
+    """Write ``arrays`` and the JSON-able ``meta`` as the entry ``folder`` (atomically). If
+    another process wrote the same entry first, its entry is kept."""
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    try:
+        for name, a in arrays.items():
+            np.save(tmp / f"{name}.npy", np.ascontiguousarray(a), allow_pickle=False)
+        (tmp / META).write_text(json.dumps({"arrays": sorted(arrays), "meta": meta}))   # last: the entry is whole
+        try:
+            os.rename(tmp, folder)
+        except OSError:
+            if not (folder / META).exists():
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
-def load(file: Path):
-    """The object ``save`` wrote to ``file``, its arrays read-only on the mapped file.
-    Raises OSError, ValueError or pickle.UnpicklingError on a missing or damaged file."""
-    with open(file, "rb") as f:
-        if f.read(len(MAGIC)) != MAGIC:
-            raise ValueError(f"{file} is not a hoverform cache file")
-        (n,) = struct.unpack("<Q", f.read(8))
-        head, spans = pickle.loads(f.read(n))
-        start = -(-(len(MAGIC) + 8 + n) // ALIGN) * ALIGN
-        mapped = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
-    if spans and start + spans[-1][0] + spans[-1][1] > len(mapped):
-        raise ValueError(f"{file} is truncated")
-    view = memoryview(mapped)
-    os.utime(file)                  # last used: ``prune`` removes the oldest first
-    return pickle.loads(head, buffers=[view[start + o:start + o + n] for o, n in spans])
+def load(folder: Path) -> tuple[dict[str, np.ndarray], dict]:
+    """(arrays, meta) of the entry ``folder``, the arrays read-only on the mapped files.
+    Raises OSError or ValueError on a missing or damaged entry."""
+    info = json.loads((folder / META).read_text())
+    arrays = {name: np.load(folder / f"{name}.npy", mmap_mode="r", allow_pickle=False).view(np.ndarray)
+              for name in info["arrays"]}
+    try:
+        os.utime(folder / META)     # last used: ``prune`` removes the oldest first
+    except OSError:                 # a read-only cache is still a cache
+        pass
+    return arrays, info["meta"]
 
 
-def prune(folder: Path, max_bytes: int, keep: Path | None = None) -> None:
-    """Remove the least recently used files of ``folder`` until it holds at most ``max_bytes``
-    (``keep`` is never removed)."""
-    files = sorted((p for p in folder.glob("*.tables")), key=lambda p: p.stat().st_mtime, reverse=True)
+def prune(root: Path, max_bytes: int, keep: Path | None = None) -> None:
+    """Remove the least recently used entries under ``root`` until they hold at most
+    ``max_bytes`` (``keep`` is never removed)."""
+    entries = []
+    for folder in root.iterdir():
+        if folder.name.startswith(".") and time.time() - folder.stat().st_mtime > 3600:
+            shutil.rmtree(folder, ignore_errors=True)      # left by a process that died writing it
+            continue
+        try:
+            used = (folder / META).stat().st_mtime
+            size = sum(f.stat().st_size for f in folder.iterdir())
+        except (FileNotFoundError, NotADirectoryError):     # half written, or pruned by another process
+            continue
+        entries.append((used, size, folder))
     total = 0
-    for p in files:
-        total += p.stat().st_size
-        if total > max_bytes and p != keep:
-            p.unlink(missing_ok=True)
+    for _, size, folder in sorted(entries, key=lambda e: e[0], reverse=True):
+        total += size
+        if total > max_bytes and folder != keep:
+            shutil.rmtree(folder, ignore_errors=True)

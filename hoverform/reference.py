@@ -29,7 +29,7 @@ zero progress speed, spec 5). Units: m, m/s.
 from __future__ import annotations
 
 import os
-import pickle
+import shutil
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
@@ -172,6 +172,41 @@ class References:
                    self._around, self.d_exact, self.u_r, self.segment, *self._start,
                    *(a for sd in self._reference_sd for a in sd), *(a for kn in self._approx_knots for a in kn),
                    *(() if self._d_approx is None else (self._d_approx,)))
+
+    _ARRAYS = ("sigma", "s_of_sigma", "offsets", "breaks", "_flat_breaks", "_around", "d_exact", "u_r", "segment")
+
+    def to_arrays(self) -> tuple[dict, dict]:
+        """(named arrays, JSON-able scalars) that :meth:`from_arrays` makes these tables from."""
+        arrays = {name: getattr(self, name) for name in self._ARRAYS}
+        arrays["start_s"], arrays["start_d"] = self._start
+        for name, pairs in (("reference", self._reference_sd), ("knots", self._approx_knots)):
+            arrays[f"{name}_s"] = np.concatenate([s for s, _ in pairs])
+            arrays[f"{name}_d"] = np.concatenate([d for _, d in pairs])
+            arrays[f"{name}_n"] = np.array([len(s) for s, _ in pairs])
+        if self._d_approx is not None:
+            arrays["d_approx"] = self._d_approx
+        start = int(np.searchsorted(self.sigma, self.profile.s_start))
+        return arrays, {"grid": self.grid, "M": self.M, "start": start, "s_start": self.profile.s_start}
+
+    @classmethod
+    def from_arrays(cls, path: Path, formation: Formation, profile: Profile, cfg: ReferenceConfig,
+                    arrays: dict, meta: dict) -> "References":
+        """The tables :meth:`to_arrays` gave, for the same path, formation, profile and cfg."""
+        self = cls.__new__(cls)
+        self.path, self.formation, self.cfg = path, formation, cfg
+        self.profile = replace(profile, s_start=meta["s_start"])
+        self.grid, self.M = meta["grid"], meta["M"]
+        for name in cls._ARRAYS:
+            setattr(self, name, arrays[name])
+        self.s_lo = self.s_of_sigma[:, meta["start"]]
+        self._start = arrays["start_s"], arrays["start_d"]
+        self._reference_sd, self._approx_knots = (
+            list(zip(*(np.split(arrays[f"{name}_{x}"], np.cumsum(arrays[f"{name}_n"])[:-1]) for x in "sd")))
+            for name in ("reference", "knots"))
+        self._d_approx = arrays.get("d_approx")
+        self.d_ref = self.d_exact if cfg.offset == "exact" else self.d_approx
+        self._freeze()
+        return self
 
     # -- tables ------------------------------------------------------------------
     def _tabulate(self, sigma_knots: np.ndarray, start: int, d_of_sigma: np.ndarray) -> None:
@@ -464,13 +499,14 @@ def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: fl
     if _LAST and _LAST[0][0] == key:
         return _LAST[0][1]
     forget()            # the old tables are not held while the new ones are made
-    file = _disk_file(key)
-    refs = _from_disk(file)
+    prof, knots = _profile(path, formation, cfg, lead_in=lead_in, dubins_length=dubins_length, lead_out=lead_out,
+                           drag_per_m=drag_per_m)
+    entry = _disk_entry(key)
+    refs = _from_disk(entry, path, formation, prof, cfg)
     if refs is None:
-        refs = _build(path, formation, cfg, lead_in=lead_in, dubins_length=dubins_length, lead_out=lead_out,
-                      drag_per_m=drag_per_m)
+        refs = References(path, formation, prof, cfg, knots)
         if len(refs.offsets) * len(refs.sigma) >= DISK_MIN:
-            _to_disk(refs, file)
+            _to_disk(refs, entry)
     _LAST.append((key, refs))
     return refs
 
@@ -481,45 +517,42 @@ def forget() -> None:
     _LAST.clear()
 
 
-def _disk_file(key) -> FilePath:
+def _disk_entry(key) -> FilePath:
     """Where the tables of ``key`` (``build``'s inputs) are kept on disk."""
     if not _CODE:
         here = FilePath(__file__).parent
         _CODE.append(disk.digest(*((here / f).read_bytes() for f in _SOURCES), np.__version__))
     formation = key[2]
     parts = (*key[:2], *key[3:], formation.offsets.shape, formation.offsets.tobytes(), formation.names, _CODE[0])
-    return disk.cache_dir() / "tables" / f"{disk.digest(*parts)}.tables"
+    return disk.cache_dir() / "tables" / disk.digest(*parts)
 
 
-def _from_disk(file: FilePath) -> References | None:
-    """The tables kept in ``file``, or None (absent; unreadable: warned, made again)."""
-    if not file.exists():
+def _from_disk(entry: FilePath, path, formation, profile, cfg) -> References | None:
+    """The tables kept in ``entry``, or None (absent; unreadable: warned, made again)."""
+    if not (entry / disk.META).exists():
         return None
     try:
-        refs = disk.load(file)
-        if not isinstance(refs, References):
-            raise ValueError(f"holds a {type(refs).__name__}")
-    except (OSError, ValueError, EOFError, pickle.UnpicklingError, AttributeError, ImportError) as exc:
-        warnings.warn(f"hoverform: reference tables {file} unreadable ({exc}); making them again",
-                      RuntimeWarning, stacklevel=3)
+        return References.from_arrays(path, formation, profile, cfg, *disk.load(entry))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        warnings.warn(f"hoverform: reference tables {entry} unreadable ({type(exc).__name__}: {exc}); "
+                      f"making them again", RuntimeWarning, stacklevel=3)
+        shutil.rmtree(entry, ignore_errors=True)
         return None
-    refs._freeze()          # arrays pickled in band (small views) come back writeable
-    return refs
 
 
-def _to_disk(refs: References, file: FilePath) -> None:
-    """Keep ``refs`` in ``file`` (then at most DISK_BYTES of tables); a failure only warns."""
+def _to_disk(refs: References, entry: FilePath) -> None:
+    """Keep ``refs`` in ``entry`` (then at most DISK_BYTES of tables); a failure only warns."""
     try:
-        disk.save(refs, file)
-        disk.prune(file.parent, DISK_BYTES, keep=file)
+        disk.save(entry, *refs.to_arrays())
+        disk.prune(entry.parent, DISK_BYTES, keep=entry)
     except OSError as exc:
         warnings.warn(f"hoverform: could not keep the reference tables on disk ({exc})", RuntimeWarning,
                       stacklevel=3)
 
 
-def _build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: float,
-           dubins_length: float, lead_out: float, drag_per_m: float | None = None) -> References:
-    """:func:`build`, always anew."""
+def _profile(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: float,
+             dubins_length: float, lead_out: float, drag_per_m: float | None = None) -> tuple[Profile, np.ndarray]:
+    """V_c's speed profile and the approximation's knots on V_c's arc length (its switch points)."""
     s_start = formation.extent_behind + 0.02
     if s_start >= lead_in:
         raise ArgumentError("lead_in", lead_in,
@@ -533,4 +566,4 @@ def _build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: f
                    s_end=s_end, u_ref=cfg.u_ref, u_start=cfg.start_speed,
                    dips=kink_dips(path, formation, cfg, drag_per_m, (s_start, s_end)))
     sw = path.switch_points
-    return References(path, formation, prof, cfg, sw[(sw > 0) & (sw < prof.s_end + 1e-9)])
+    return prof, sw[(sw > 0) & (sw < prof.s_end + 1e-9)]

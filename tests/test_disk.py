@@ -13,37 +13,41 @@ from hoverform.run import validate
 
 
 def test_save_and_load_map_every_array_back_read_only(tmp_path):
-    base = np.arange(24.0).reshape(4, 6)
-    obj = {"a": base, "view": base[:, 2], "b": np.arange(5, dtype=np.uint8), "c": [np.ones(3), 2.5, "x"],
-           "same": base}
-    disk.save(obj, tmp_path / "o.tables")
-    back = disk.load(tmp_path / "o.tables")
-    np.testing.assert_array_equal(back["a"], base)
-    np.testing.assert_array_equal(back["view"], base[:, 2])
-    assert back["b"].dtype == np.uint8 and back["c"][1:] == [2.5, "x"] and back["same"] is back["a"]
-    assert not back["a"].flags.writeable and not back["b"].flags.writeable     # on the read-only map
-    assert back["a"].ctypes.data % disk.ALIGN == 0
+    arrays = {"a": np.arange(24.0).reshape(4, 6)[:, 2], "b": np.arange(5, dtype=np.uint8), "c": np.zeros((0, 3))}
+    disk.save(tmp_path / "e", arrays, {"x": 0.1 + 0.2, "n": 3, "s": "word"})
+    back, meta = disk.load(tmp_path / "e")
+    assert meta == {"x": 0.1 + 0.2, "n": 3, "s": "word"}         # floats exactly
+    assert set(back) == set(arrays)
+    for name, a in arrays.items():
+        np.testing.assert_array_equal(back[name], a)
+        assert back[name].dtype == a.dtype and type(back[name]) is np.ndarray
+        assert not back[name].flags.writeable                   # on the read-only map
+    assert [p.name for p in tmp_path.iterdir()] == ["e"]           # no temporary folder left
 
 
-def test_a_damaged_file_is_refused(tmp_path):
-    disk.save({"a": np.zeros(1000)}, tmp_path / "o.tables")
-    data = (tmp_path / "o.tables").read_bytes()
-    (tmp_path / "o.tables").write_bytes(data[:-100])
-    with pytest.raises(ValueError, match="truncated"):
-        disk.load(tmp_path / "o.tables")
-    (tmp_path / "o.tables").write_bytes(b"not ours" + data[8:])
-    with pytest.raises(ValueError, match="not a hoverform cache file"):
-        disk.load(tmp_path / "o.tables")
+def test_an_entry_written_twice_keeps_the_first_and_a_damaged_one_is_refused(tmp_path):
+    disk.save(tmp_path / "e", {"a": np.zeros(1000)}, {})
+    disk.save(tmp_path / "e", {"a": np.ones(1000)}, {})           # another process, same entry
+    assert disk.load(tmp_path / "e")[0]["a"].sum() == 0 and len(list(tmp_path.iterdir())) == 1
+    data = (tmp_path / "e" / "a.npy").read_bytes()
+    (tmp_path / "e" / "a.npy").write_bytes(data[:-100])
+    with pytest.raises(ValueError):
+        disk.load(tmp_path / "e")
+    (tmp_path / "e" / disk.META).write_text("{not json")
+    with pytest.raises(ValueError):
+        disk.load(tmp_path / "e")
 
 
 def test_prune_removes_the_least_recently_used_first(tmp_path):
     for k, name in enumerate("abc"):
-        disk.save({"x": np.zeros(1000)}, tmp_path / f"{name}.tables")
-        os.utime(tmp_path / f"{name}.tables", (1000 + k, 1000 + k))
-    disk.load(tmp_path / "a.tables")                    # used last
-    size = (tmp_path / "a.tables").stat().st_size
-    disk.prune(tmp_path, 2 * size, keep=tmp_path / "c.tables")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.tables", "c.tables"]
+        disk.save(tmp_path / name, {"x": np.zeros(1000)}, {})
+        os.utime(tmp_path / name / disk.META, (1000 + k, 1000 + k))
+    disk.load(tmp_path / "a")                            # used last
+    (tmp_path / ".d.tmp").mkdir()                        # a dead writer's folder, an hour old
+    os.utime(tmp_path / ".d.tmp", (1000, 1000))
+    size = sum(f.stat().st_size for f in (tmp_path / "a").iterdir())
+    disk.prune(tmp_path, 2 * size, keep=tmp_path / "c")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "c"]
 
 
 CFG = RunConfig(scenario=scenarios.get("scaling"), formation=FormationConfig(kind="wedge", size=7, spacing=0.6),
@@ -62,13 +66,12 @@ def cache(tmp_path, monkeypatch):
 
 def test_tables_found_on_disk_are_the_tables_made_bit_for_bit(cache, monkeypatch):
     made = validate(CFG).refs
-    files = list(cache.glob("*.tables"))
-    assert len(files) == 1
+    assert len(list(cache.iterdir())) == 1
     reference.forget()                                  # as a new process
 
     def no_build(*a, **k):
         raise AssertionError("made again")
-    monkeypatch.setattr(reference, "_build", no_build)
+    monkeypatch.setattr(reference.References, "__init__", no_build)
     found = validate(CFG).refs
     assert found is not made
     for name in TABLES:
@@ -85,16 +88,17 @@ def test_tables_found_on_disk_are_the_tables_made_bit_for_bit(cache, monkeypatch
 def test_other_inputs_are_other_files_and_small_tables_stay_in_memory(cache, monkeypatch):
     validate(CFG)
     validate(RunConfig(scenario=CFG.scenario, formation=CFG.formation, reference=ReferenceConfig(u_ref=0.2)))
-    assert len(list(cache.glob("*.tables"))) == 2
+    assert len(list(cache.iterdir())) == 2
     monkeypatch.setattr(reference, "DISK_MIN", 10 ** 12)
     validate(RunConfig())
-    assert len(list(cache.glob("*.tables"))) == 2
+    assert len(list(cache.iterdir())) == 2
 
 
 def test_a_damaged_cache_file_warns_and_the_tables_are_made_again(cache):
     made = validate(CFG).refs
-    (file,) = cache.glob("*.tables")
-    file.write_bytes(file.read_bytes()[:5000])
+    (entry,) = cache.iterdir()
+    table = entry / "u_r.npy"
+    table.write_bytes(table.read_bytes()[:5000])
     reference.forget()
     with pytest.warns(RuntimeWarning, match="unreadable"):
         again = validate(CFG).refs
