@@ -48,6 +48,9 @@ MAX_CELLS = 8000  # table cells per craft at most: long (scaled) paths get a coa
 REFERENCE_STEP = 10  # every 10th sample of each reference path is kept for plots and logs
 THREADS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
 # threads that make the tables, craft by craft (1024 members on 2 cores: validate 25-30 % faster)
+BAND = 8
+"""Craft projected in one call when the tables are made: long enough NumPy loops for the threads
+to run side by side (each point's projection is its own: the same values in any band)."""
 DISK_MIN = 1_000_000
 """Tables of at least this many craft x samples (from about 130 members on the scaling path: a
 second or more to make) are kept on disk too (:mod:`hoverform.disk`): a later process (a
@@ -145,12 +148,14 @@ class References:
         d_of_sigma = np.empty((n_craft, len(sigma)))       # lateral offsets: make the tables, not kept
         valid = np.empty((n_craft, len(sigma)), bool)
 
-        def project(k):    # member k's reference on the path
-            pr = path.project(pos + rotate(offsets[k], psi))
-            self.s_of_sigma[k], d_of_sigma[k] = pr.s, pr.d
-            valid[k] = pr.status == OK
+        def project(band):    # the references of craft BAND band .. BAND (band + 1) - 1 on the path, in one call
+            crafts = range(BAND * band, min(n_craft, BAND * (band + 1)))
+            pr = path.project(np.concatenate([pos + rotate(offsets[k], psi) for k in crafts]))
+            for k, at in zip(crafts, range(0, len(pr.s), len(sigma))):
+                self.s_of_sigma[k], d_of_sigma[k] = pr.s[at:at + len(sigma)], pr.d[at:at + len(sigma)]
+                valid[k] = pr.status[at:at + len(sigma)] == OK
 
-        each_craft(project, n_craft)
+        each_craft(project, -(-n_craft // BAND))
         start = int(np.searchsorted(sigma, profile.s_start - 1e-12))
         # V_c starts on a table point, so that every member starts exactly in its slot
         self.profile = profile = replace(profile, s_start=float(sigma[start]))
