@@ -30,8 +30,10 @@ Every row gives median and max per step, its ratio to our controller step
 own row gives its status and max formation error: a time without its
 accuracy is not a result. Replays beyond ``--replay`` steps (and, for do-mpc
 and sqpmethod at 1024 members, beyond the first ``--craft`` craft, scaled to
-all) are stated in the table. A benchmark, not a test: run it on a quiet
-machine.
+all) are stated in the table. Each case's heading also gives its setup: the
+validation with its reference tables made anew, the validation of a later
+process (large tables mapped from the disk cache) and the OCP + solver build. A
+benchmark, not a test: run it on a quiet machine.
 """
 
 from __future__ import annotations
