@@ -480,7 +480,7 @@ def kink_dips(path: Path, formation: Formation, cfg: ReferenceConfig, drag_per_m
 
 
 _LAST: list = []     # [(inputs, References)]: the tables built last (``build``)
-_CODE: list = []     # the digest of the modules that make the tables (``_disk_file``)
+_CODE: list = []     # the digest of the modules that make the tables (``_disk_entry``)
 _SOURCES = ("reference.py", "path.py", "dubins.py", "formation.py", "disk.py")
 
 
