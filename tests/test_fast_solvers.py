@@ -61,6 +61,29 @@ def test_every_qp_back_end_is_an_option_of_the_one_iteration(qp, converged):
     assert np.abs(r.x - ref.x).max() < 1e-3
 
 
+@pytest.mark.parametrize("qp", ["osqp", "qpsolvers", "cvxpy"])
+def test_a_whole_qp_assembled_from_the_blocks_is_the_whole_nlps_qp(qp):
+    """The whole-QP back ends get the blocks' linearisations assembled into one QP: the very
+    QP of the whole NLP (blocks=false linearises the whole NLP in one function)."""
+    ocp, p, x0 = _problem(n_craft=3)
+    qps, plans = [], []
+    for blocks in (True, False):
+        s = make(SolverConfig(name=f"rti_{qp}", options={"blocks": blocks, "codegen": False}))
+        s.build(ocp.nlp)
+        assert s.assemble == blocks and s.n == (3 if blocks else 1)
+        X, P = x0.reshape(s.n, -1), np.asarray(p, float).reshape(s.n, -1)
+        qps.append(s.qp_at(X, P))
+        plans.append(s.solve(p, x0))
+    (q1, J1, bl1, bu1, f1), (q0, J0, bl0, bu0, f0) = qps
+    for a, b in ((q1, q0), (J1, J0), (bl1, bl0), (bu1, bu0)):
+        assert a.shape == b.shape
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    assert f1.sum() == pytest.approx(f0.sum(), rel=1e-12)
+    assert plans[0].success and plans[1].success
+    np.testing.assert_allclose(plans[0].x, plans[1].x, rtol=0, atol=1e-9)
+    assert plans[0].f == pytest.approx(plans[1].f, rel=1e-9)
+
+
 def test_an_unknown_qp_back_end_is_a_one_line_config_error_before_any_build():
     from hoverform.errors import ConfigError
 

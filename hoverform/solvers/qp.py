@@ -9,7 +9,9 @@ the box on dz first, then the linearised constraints (rows ``eq`` are
 equalities). A back end says whether it wants ``J`` dense per block
 (``dense``: an (n, ng, nz) array) or as each block's nonzeros in CasADi's
 order ((n, nnz)), and whether it solves block by block (``per_block``) or
-wants the whole NLP as one sparse QP. It keeps its own warm start, and reads
+wants the whole NLP as one sparse QP (assembled from the blocks' linearisations
+where the NLP has blocks: one small compiled function mapped, not the whole
+NLP's). It keeps its own warm start, and reads
 its own keys of the iteration's options (hoverform.solvers.rti.RtiOptions).
 
 :data:`QP_OPTIONS` is the one table of CasADi ``conic`` plug-in options, shared

@@ -10,7 +10,9 @@ compiled C function mapped over the blocks,
 
 with H the cost's Hessian (constant: the cost is a sum of squares of residuals
 linear in the variables, the Gauss-Newton choice) + REGULARISATION I, and z + dz
-is the plan; its cost is the QP model's, exact for this quadratic cost. The
+is the plan; its cost is the QP model's, exact for this quadratic cost. A back
+end that solves the whole NLP as one QP (osqp, qpsolvers, cvxpy) gets the
+blocks' QPs assembled into one (block-diagonal H and J). The
 first call iterates (``init_iter`` QPs from the cold guess: a plain SQP) so that
 the iteration starts on a solution; every later call takes one QP.
 
@@ -78,7 +80,9 @@ class RealTimeIteration(Solver):
         self.nlp = nlp
         o = self.options
         self.qp = BACKENDS[o.qp or self.qp_default](o)
-        b = nlp.blocks if (self.qp.per_block and o.blocks) else None
+        b = nlp.blocks if o.blocks else None
+        # a whole-QP back end on an NLP of blocks: the blocks linearised, their QPs assembled into one
+        self.assemble = b is not None and not self.qp.per_block
         if b is not None:
             z, p = ca.SX.sym("z", len(b.lbz)), ca.SX.sym("p", b.fn.size1_in(1))
             f, g = b.fn(z, p)
@@ -102,8 +106,13 @@ class RealTimeIteration(Solver):
         lin_n = lin.map(n) if n > 1 else lin
         self.clin = codegen.cfunction(lin_n) if o.codegen else None
         self.lin = lin_n
-        self.lo, self.hi = np.r_[lbz, lbg], np.r_[ubz, ubg]
-        self.qp.setup(H, self.J_sp, np.asarray(lbg) == np.asarray(ubg), n)
+        eq = np.asarray(lbg) == np.asarray(ubg)
+        if self.assemble:       # [dz of every block; J dz of every block], H and J block-diagonal
+            self.lo, self.hi = np.r_[np.tile(lbz, n), np.tile(lbg, n)], np.r_[np.tile(ubz, n), np.tile(ubg, n)]
+            self.qp.setup(ca.diagcat(*[H] * n), ca.diagcat(*[ca.DM(self.J_sp, 1.0)] * n).sparsity(), np.tile(eq, n), 1)
+        else:
+            self.lo, self.hi = np.r_[lbz, lbg], np.r_[ubz, ubg]
+            self.qp.setup(H, self.J_sp, eq, n)
         self.started = False
 
     def linearise(self, X: np.ndarray, P: np.ndarray):
@@ -120,11 +129,16 @@ class RealTimeIteration(Solver):
         """The blocks' QPs at the guess X (n, nz) and parameters P (n, np): (q, J, bl, bu) in
         the back end's form (bounds on [dz; J dz], unclipped) and the cost f (n,)."""
         g, J, grad, f = self.linearise(X, P)
+        if self.assemble:       # one QP; J's nonzeros are the blocks' one after the other (column-major)
+            at = np.r_[X.ravel(), g.ravel()][None, :]
+            return grad.reshape(1, -1), J.reshape(1, -1), self.lo[None, :] - at, self.hi[None, :] - at, f
         at = np.concatenate([X, g], axis=1)
         return grad, J, self.lo[None, :] - at, self.hi[None, :] - at, f
 
     def model_cost(self, f, grad, dz) -> float:
-        """f(z + dz) from the QP model: f + grad'dz + 1/2 dz'H dz (exact for a quadratic cost)."""
+        """f(z + dz) from the QP model: f + grad'dz + 1/2 dz'H dz (exact for a quadratic cost);
+        f per block, grad and dz per block or assembled."""
+        grad, dz = grad.reshape(len(f), -1), dz.reshape(len(f), -1)
         if self.H is not None:
             quad = np.einsum("ij,jk,ik->i", dz, self.H, dz)
         else:
@@ -142,7 +156,7 @@ class RealTimeIteration(Solver):
             grad, J, bl, bu, f = self.qp_at(X, P)
             res = self.qp.solve(grad, J, bl, bu)
             iters += res.iterations
-            X = X + res.dz
+            X = X + res.dz.reshape(X.shape)
             if not res.ok or not np.all(np.isfinite(res.dz)):
                 break
             cost = self.model_cost(f, grad, res.dz)
