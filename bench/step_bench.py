@@ -45,7 +45,7 @@ import sys
 import tempfile
 import time
 import warnings
-from contextlib import contextmanager
+from unittest import mock
 
 import numpy as np
 
@@ -69,35 +69,19 @@ def _config(case: str, steps: int):
     return RunConfig(**kw)
 
 
-@contextmanager
-def _env(**values):
-    """Environment variables set for the block, restored after it."""
-    old = {k: os.environ.get(k) for k in values}
-    os.environ.update(values)
-    try:
-        yield
-    finally:
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
 def closed_loop(case: str, steps: int):
-    """(setup, result, calls, setup times): our fastest
-    controller in the closed loop, every solve recorded. Setup: validation with its reference
-    tables made anew (the disk cache pointed at an empty folder), validation again in a
-    process that finds them on disk (large tables only: ``reference.DISK_MIN``), and the
-    build (OCP + solver). A job's setup is the last two; the build alone when its sweep
-    validated it in-process."""
+    """(setup, result, calls, setup times): our fastest controller in the closed loop, every
+    solve recorded. Setup: validation with its reference tables made anew (the disk cache
+    pointed at an empty folder), validation again as a later process that finds them on disk
+    (large tables only: ``reference.DISK_MIN``), and the build (OCP + solver). A job's setup
+    is the last two; the build alone when its sweep validated it in-process."""
     from hoverform import reference
     from hoverform.loop import ClosedLoop
     from hoverform.plant import Plant
     from hoverform.run import build, initial_state, validate
 
     cfg = _config(case, steps)
-    with tempfile.TemporaryDirectory() as tmp, _env(HOVERFORM_CACHE=tmp):
+    with tempfile.TemporaryDirectory() as tmp, mock.patch.dict(os.environ, HOVERFORM_CACHE=tmp):
         reference.forget()          # tables made here, not kept from an earlier case or run
         t0 = time.perf_counter()
         validate(cfg)
