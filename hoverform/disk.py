@@ -71,10 +71,11 @@ def prune(root: Path, max_bytes: int, keep: Path | None = None) -> None:
     ``max_bytes`` (``keep`` is never removed)."""
     entries = []
     for folder in root.iterdir():
-        if folder.name.startswith(".") and time.time() - folder.stat().st_mtime > 3600:
-            shutil.rmtree(folder, ignore_errors=True)      # left by a process that died writing it
-            continue
         try:
+            if folder.name.startswith("."):     # being written, or left by a process that died writing it
+                if time.time() - folder.stat().st_mtime > 3600:
+                    shutil.rmtree(folder, ignore_errors=True)
+                continue
             used = (folder / META).stat().st_mtime
             size = sum(f.stat().st_size for f in folder.iterdir())
         except (FileNotFoundError, NotADirectoryError):     # half written, or pruned by another process
