@@ -90,10 +90,10 @@ def closed_loop(case: str, steps: int):
         checked = validate(cfg)
         t2 = time.perf_counter()
     su = build(checked)             # in the user's cache: compiled code is reused as in a job
+    t3 = time.perf_counter()
     refs = checked.refs
-    setup_s = {"setup_s": time.perf_counter() - t1, "setup_tables_s": t1 - t0, "setup_tables_disk_s": t2 - t1,
-               "setup_build_s": time.perf_counter() - t2,
-               "tables_on_disk": len(refs.offsets) * len(refs.sigma) >= reference.DISK_MIN}
+    setup_s = {"setup_s": t3 - t1, "setup_tables_s": t1 - t0, "setup_tables_disk_s": t2 - t1,
+               "setup_build_s": t3 - t2, "tables_on_disk": len(refs.offsets) * len(refs.sigma) >= reference.DISK_MIN}
     solver, calls = su.controller.solver, []
     inner = solver.solve
 

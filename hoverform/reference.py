@@ -47,7 +47,7 @@ GRID = 0.002      # m, finest table resolution along each craft's own arc length
 MAX_CELLS = 8000  # table cells per craft at most: long (scaled) paths get a coarser grid
 REFERENCE_STEP = 10  # every 10th sample of each reference path is kept for plots and logs
 THREADS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
-# threads that make the tables, craft by craft (1024 members on 2 cores: validate 25-30 % faster)
+# threads that make the tables (the projection of 256 members, in BANDs, on 2 cores: 1.8x faster than on one)
 BAND = 8
 """Craft projected in one call when the tables are made: long enough NumPy loops for the threads
 to run side by side (each point's projection is its own: the same values in any band)."""
@@ -527,9 +527,9 @@ def _disk_entry(key) -> FilePath:
     if not _CODE:
         here = FilePath(__file__).parent
         _CODE.append(disk.digest(*((here / f).read_bytes() for f in _SOURCES), np.__version__))
-    formation = key[2]
-    parts = (*key[:2], *key[3:], formation.offsets.shape, formation.offsets.tobytes(), formation.names, _CODE[0])
-    return disk.cache_dir() / "tables" / disk.digest(*parts)
+    # a Formation by its whole value (its repr abbreviates large offset arrays)
+    parts = [(f.offsets.shape, f.offsets.tobytes(), f.names) if isinstance(f, Formation) else f for f in key]
+    return disk.cache_dir() / "tables" / disk.digest(*parts, _CODE[0])
 
 
 def _from_disk(entry: FilePath, path, formation, profile, cfg) -> References | None:

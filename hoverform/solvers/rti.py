@@ -127,7 +127,8 @@ class RealTimeIteration(Solver):
 
     def qp_at(self, X: np.ndarray, P: np.ndarray):
         """The blocks' QPs at the guess X (n, nz) and parameters P (n, np): (q, J, bl, bu) in
-        the back end's form (bounds on [dz; J dz], unclipped) and the cost f (n,)."""
+        the back end's form (bounds on [dz; J dz], unclipped; assembled into one QP for a
+        whole-QP back end) and the cost f (n,), per block."""
         g, J, grad, f = self.linearise(X, P)
         if self.assemble:       # one QP; J's nonzeros are the blocks' one after the other (column-major)
             at = np.r_[X.ravel(), g.ravel()][None, :]
