@@ -74,6 +74,16 @@ def advance(x, y, heading, curvature, length):
     return x + chord * np.cos(mid), y + chord * np.sin(mid), heading + 2.0 * half_turn
 
 
+def advance1(x: float, y: float, heading: float, curvature: float, length: float) -> tuple[float, float, float]:
+    """``advance`` for one pose in floats (math, no NumPy call): the same result, bit for bit."""
+    half_turn = 0.5 * curvature * length
+    u = math.pi * (half_turn / math.pi)
+    u = u if u else _EPS
+    chord = length * (math.sin(u) / u)
+    mid = heading + half_turn
+    return x + chord * math.cos(mid), y + chord * math.sin(mid), heading + 2.0 * half_turn
+
+
 def _mod2pi(a: float) -> float:
     """a in [0, 2 pi); values within ANGLE_SNAP of 2 pi become 0."""
     m = a % TWO_PI

@@ -17,12 +17,13 @@ is outside the path's domain.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .dubins import DubinsPath, Segment, advance
+from .dubins import DubinsPath, Segment, advance, advance1
 from .checks import check_pose, check_real
 from .errors import ArgumentError, PathDomainError
 
@@ -30,6 +31,8 @@ TOL = 1e-9
 """Relative tolerance of the projection (times max(1, path length), in m)."""
 TIE_PROBES = 9
 """Points probed between two equally near candidates to tell one minimum from two."""
+FEW = 16
+"""Points up to which a windowed search runs point by point in floats (``Path._search_few``)."""
 
 OK, BEFORE_START, AFTER_END, NOT_UNIQUE = 0, 1, 2, 3
 STATUS_REASON = {BEFORE_START: "before_start", AFTER_END: "after_end", NOT_UNIQUE: "not_unique"}
@@ -88,6 +91,11 @@ class Path:
             poses.append(tuple(float(v) for v in advance(*poses[-1], seg.curvature, seg.length)))
         self._x0, self._y0, self._psi0 = (np.array(c) for c in zip(*poses))
         self._x1, self._y1, _ = advance(self._x0, self._y0, self._psi0, self._kappa, self._lengths)   # segment ends
+        # the same as floats, for the search of a few points (``_search_few``)
+        self._segment_floats = [tuple(float(v[i]) for v in (self.switch_points, self._lengths, self._kappa,
+                                                            self._x0, self._y0, self._psi0))
+                                for i in range(len(self._kappa))]
+        self._switch_inner = [float(v) for v in self.switch_points[1:-1]]
 
     @classmethod
     def from_dubins(cls, dubins: DubinsPath, lead_in: float, lead_out: float) -> "Path":
@@ -310,6 +318,63 @@ class Path:
         d = -ex * sin + ey * cos
         return Projection(s, np.where(np.isfinite(dist), d, np.nan), status)
 
+    def _search_few(self, p, lo_s, hi_s) -> Projection:
+        """``_search`` on windows for a few points (tracking a small formation), one point at a time
+        in floats: NumPy's cost per call, not arithmetic, dominates there. The same candidates in
+        the same order, the same choice and statuses, bit for bit (np.arctan2 and np.hypot kept:
+        they differ from math's in the last bit)."""
+        n = len(p)
+        s, d, status = np.empty(n), np.empty(n), np.full(n, OK)
+        for k in range(n):
+            s[k], d[k], status[k] = self._search_point(p[k], float(lo_s[k]), float(hi_s[k]))
+        return Projection(s, d, status)
+
+    def _search_point(self, pk, lo_s: float, hi_s: float) -> tuple[float, float, int]:
+        """(s, d, status) of one point pk (2,) on the path restricted to [lo_s, hi_s] (``_search``)."""
+        px, py = float(pk[0]), float(pk[1])
+        tol, cands = self.tol, []     # (s, distance, slip, at_centre), in _candidates' order
+        for s0, length, kappa, x0, y0, psi0 in self._segment_floats:
+            if lo_s - s0 > length or hi_s - s0 < 0.0:
+                continue           # the window misses the segment: its candidates are inf away
+            lo, hi = min(max(lo_s - s0, 0.0), length), min(max(hi_s - s0, 0.0), length)
+            if kappa == 0.0:
+                along = (px - x0) * math.cos(psi0) + (py - y0) * math.sin(psi0)
+                ts, centre = [min(max(along, lo), hi)], False
+            else:
+                rho, sign = 1.0 / abs(kappa), math.copysign(1.0, kappa)
+                rx, ry = px - (x0 - math.sin(psi0) / kappa), py - (y0 + math.cos(psi0) / kappa)
+                phi_lo = psi0 - sign * 0.5 * math.pi + kappa * lo
+                first = lo + float(np.mod(sign * (np.arctan2(ry, rx) - phi_lo), 2.0 * math.pi)) * rho
+                second = first + 2.0 * math.pi * rho
+                ts = [t for t in (first, second) if t <= hi] + [lo, hi]
+                centre = bool(np.hypot(rx, ry) <= tol) and hi > lo
+            for t in ts:
+                x, y, psi = advance1(x0, y0, psi0, kappa, t)
+                ex, ey = px - x, py - y
+                cands.append((min(s0 + t, self.length), float(np.hypot(ex, ey)),
+                              abs(ex * math.cos(psi) + ey * math.sin(psi)), centre))
+        if not cands:
+            return 0.0, math.nan, OK            # nothing in the window: searched again on the whole path
+        dist = min(c[1] for c in cands)
+        near = [c for c in cands if c[1] <= dist + tol]
+        s = min(near, key=lambda c: c[2])[0]   # the least slip; the first of equals
+        status = NOT_UNIQUE if any(c[3] for c in near) else OK
+        for c in near:                         # a second near point (``_search``)
+            if status == OK and abs(c[0] - s) > tol and self._distance_rises(
+                    np.array([[px, py]]), np.array([s]), np.array([c[0]]), dist + tol)[0]:
+                status = NOT_UNIQUE
+        i = bisect.bisect_right(self._switch_inner, s)
+        s0, _, kappa, x0, y0, psi0 = self._segment_floats[i]
+        x, y, psi = advance1(x0, y0, psi0, kappa, s - s0)
+        ex, ey = px - x, py - y
+        cos, sin = math.cos(psi), math.sin(psi)
+        along = ex * cos + ey * sin
+        if s <= tol and along < -tol:
+            status = BEFORE_START
+        if s >= self.length - tol and along > tol:
+            status = AFTER_END
+        return s, (-ex * sin + ey * cos) if math.isfinite(dist) else math.nan, status
+
     def project(self, xy, s_guess=None, window=None) -> Projection:
         """Path coordinates of points ``xy`` (n, 2) or (2,), inertial, m.
 
@@ -350,7 +415,7 @@ class Path:
         if not (math.isfinite(w) and w > 0.0):
             raise ValueError(f"window={window!r} must be finite and > 0 (m)")
         lo, hi = g - w, g + w
-        result = self._search(p, lo, hi)
+        result = self._search_few(p, lo, hi) if n <= FEW else self._search(p, lo, hi)
         s = result.s
         on_edge = ((np.abs(s - lo) <= self.tol) & (lo > self.tol)) | (
             (np.abs(s - hi) <= self.tol) & (hi < self.length - self.tol)

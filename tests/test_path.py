@@ -406,3 +406,35 @@ def test_whole_path_search_equals_the_search_over_every_candidate(path, monkeypa
     assert np.array_equal(pruned.s, every.s) and np.array_equal(pruned.d, every.d, equal_nan=True)
     assert np.array_equal(pruned.status, every.status)
     assert {OK, NOT_UNIQUE} <= set(pruned.status.tolist())
+
+
+# --- a few points on windows are searched point by point, the same bit for bit ------
+
+@pytest.mark.parametrize("path", [THESIS, u_turn(), _loop_path()], ids=["thesis", "u_turn", "loops"])
+def test_windowed_search_of_a_few_points_equals_the_vectorised_search(path):
+    rng = np.random.default_rng(29)
+    centres = [(x0 - math.sin(h) / k, y0 + math.cos(h) / k)
+               for x0, y0, h, k in zip(path._x0, path._y0, path._psi0, path.segment_curvatures) if k]
+    seen = set()
+    for trial in range(600):
+        n = int(rng.integers(1, 6))
+        s = rng.uniform(-0.3, path.length + 0.3, n)
+        xy = path.to_world(np.clip(s, 0.0, path.length), rng.normal(0.0, rng.choice([1e-9, 0.05, 1.0, 3.0]), n))
+        if trial % 20 == 0:
+            xy[0] = centres[trial // 20 % len(centres)]          # every arc point equally near
+        if trial % 20 == 1:
+            xy[0] = path.to_world(path.switch_points[trial % len(path.switch_points)], 0.7)   # ties at a switch
+        if trial % 20 in (2, 3):             # behind the start, past the end
+            end = 0.0 if trial % 20 == 2 else path.length
+            psi = float(path.heading(end))
+            xy[0] = path.position(end) + (1.0 if end else -1.0) * 0.3 * np.array([math.cos(psi), math.sin(psi)])
+            s[0] = end
+        g = np.clip(s + rng.normal(0.0, 0.2, n), 0.0, path.length)
+        w = float(rng.choice([0.05, 0.4, 2.0, 20.0]))
+        few, vec = path._search_few(xy, g - w, g + w), path._search(xy, g - w, g + w)
+        found = np.isfinite(vec.d)          # else nothing lies in the window: searched again on the whole path
+        assert np.array_equal(np.isfinite(few.d), found)
+        assert np.array_equal(few.s[found], vec.s[found]) and np.array_equal(few.d[found], vec.d[found])
+        assert np.array_equal(few.status[found], vec.status[found])
+        seen |= set(vec.status[found].tolist())
+    assert {OK, BEFORE_START, AFTER_END, NOT_UNIQUE} <= seen
