@@ -23,7 +23,8 @@ and replays the same OCPs through
 A second table measures the floor's alternatives per QP on the same QPs:
 ``daqp.solve`` as our loop calls it and DAQP's own clocks, DAQP's workspace API
 (``daqp.Model.update`` + ``solve``), ``daqp.solve`` on two threads, and the
-batched NumPy solves that eliminating the states ourselves would cost.
+condensed QP: the states eliminated by the equalities (batched NumPy), then DAQP
+on the QP left in the inputs, with its distance to the full QP's step.
 
 Every row gives median and max per step, its ratio to our controller step
 (median over median) and what it solved (status, failures). The closed loop's
@@ -142,8 +143,8 @@ def _qps(rti, calls: list, replay: int):
 
 def qp_variants(su, calls: list, replay: int, craft: int) -> dict:
     """Per QP (us): DAQP called as our loop calls it, its own clocks, its workspace API
-    (daqp.Model.update + solve), two threads, and the condensing a batched NumPy
-    elimination of the states would need (np.linalg.solve on the stacked Jacobians)."""
+    (daqp.Model.update + solve), two threads, and the condensed alternative: the states
+    eliminated by the equalities (batched NumPy) and DAQP on the QP left in the inputs."""
     from concurrent.futures import ThreadPoolExecutor
 
     import daqp
@@ -188,15 +189,47 @@ def qp_variants(su, calls: list, replay: int, craft: int) -> dict:
         def threads(q, J, bl, bu):
             list(ex.map(lambda i: daqp.solve(H, q[i], J[i], bu[i], bl[i], sense), range(k)))
         rows["daqp.solve on 2 threads"] = {"per_qp": each(threads), "note": "daqp.solve holds the GIL"}
-    N = rti.nz // NZ
     state = np.array([c % NZ < N_XI for c in range(rti.nz)])
-    eq = np.flatnonzero(sense[rti.nz:] == 5)
+    xs, us = np.flatnonzero(state), np.flatnonzero(~state)
+    eq, ineq = np.flatnonzero(sense[rti.nz:] == 5), np.flatnonzero(sense[rti.nz:] != 5)
+    boxed = xs[(np.abs(data[0][2][0, xs]) < rti.qp.inf) | (np.abs(data[0][3][0, xs]) < rti.qp.inf)]
+    condensed, gap = [], 0.0
 
     def condense(q, J, bl, bu):
-        Jx, Ju = J[:k][:, eq][:, :, state], J[:k][:, eq][:, :, ~state]
-        np.linalg.solve(Jx, np.concatenate([Ju, bl[:k, rti.nz + eq, None]], axis=2))
-    rows["NumPy condensing: the states' solves"] = {
-        "per_qp": each(condense), "note": f"{state.sum()} x {state.sum()} per block, {N * 2 + 1} right sides, batched"}
+        """Eliminate the states by the equalities: dz = z0 + T du (batched), the QP left in du."""
+        J, nu = J[:k], len(us)
+        sol = np.linalg.solve(J[:, eq][:, :, xs], np.concatenate([bl[:k, rti.nz + eq, None], -J[:, eq][:, :, us]], axis=2))
+        T = np.zeros((k, rti.nz, nu))
+        T[:, xs], T[:, us] = sol[:, :, 1:], np.eye(nu)
+        z0 = np.zeros((k, rti.nz))
+        z0[:, xs] = sol[:, :, 0]
+        Tt = np.swapaxes(T, 1, 2)
+        A = np.concatenate([T[:, boxed], J[:, ineq] @ T], axis=1)
+        off = np.concatenate([z0[:, boxed], np.einsum("nij,nj->ni", J[:, ineq], z0)], axis=1)
+        lo = np.concatenate([bl[:k, us], np.c_[bl[:k, boxed], bl[:k, rti.nz + ineq]] - off], axis=1)
+        hi = np.concatenate([bu[:k, us], np.c_[bu[:k, boxed], bu[:k, rti.nz + ineq]] - off], axis=1)
+        condensed.append((Tt @ H @ T, np.einsum("nij,nj->ni", Tt, q[:k] + z0 @ H), A, lo, hi, T, z0))
+    rows["condensed: the states eliminated (NumPy, batched)"] = {
+        "per_qp": each(condense), "note": f"{len(xs)} x {len(xs)} solve, {len(us)} + 1 right sides per block"}
+    plain_sense = np.zeros(len(us) + len(boxed) + len(ineq), np.int32)
+
+    solved = []
+
+    def solve_condensed(q, J, bl, bu):
+        Hc, qc, A, lo, hi, T, z0 = condensed.pop(0)
+        out = []
+        for i in range(k):
+            du, _, flag, _ = daqp.solve(np.ascontiguousarray(Hc[i]), qc[i], np.ascontiguousarray(A[i]),
+                                        np.minimum(hi[i], rti.qp.inf), np.maximum(lo[i], -rti.qp.inf), plain_sense)
+            out.append(z0[i] + T[i] @ du if flag == 1 else np.full(rti.nz, np.nan))
+        solved.append(out)
+    per_qp = each(solve_condensed)
+    for (q, J, bl, bu), out in zip(data, solved):      # against the full QPs (untimed), 4 blocks a step
+        for i in range(min(k, 4)):
+            full = daqp.solve(H, q[i], J[i], bu[i], bl[i], sense)[0]
+            gap = max(gap, float(np.max(np.abs(out[i] - full))))
+    rows[f"  + daqp.solve on the condensed QP ({len(us)} variables)"] = {
+        "per_qp": per_qp, "note": f"wall per QP; largest gap to the full QP's step {gap:.1e} (4 blocks a step)"}
     return {"rows": rows, "note": f"{len(data)} steps x {k} of {rti.n} blocks"}
 
 
