@@ -9,8 +9,10 @@ scaling grid of 1024 members) it runs our fastest controller (``rti_daqp``)
 in the closed loop, records every solver call (parameters and warm guess),
 and replays the same OCPs through
 
-- **floor**: DAQP on the very QPs of our RTI (the same linearisation), timed
-  by DAQP's own clocks (setup + solve, no Python in between), summed over craft;
+- **floor**: our QP back end alone on the very QPs of our RTI (the same
+  linearisation): the batched equality step, and DAQP where an inequality
+  binds, by wall time; and DAQP alone on every block, by its own clocks
+  (setup + solve, no Python in between), summed over craft;
 - **sqpmethod+qrqp**: what a CasADi user writes first, one ``nlpsol("sqpmethod",
   qpsol="qrqp")`` per craft on the SX block, warm-started from our guess,
   summed over craft;
@@ -113,23 +115,34 @@ def _stats(per_step: list) -> tuple[float, float]:
     return (float(np.median(x)), float(np.max(x))) if len(x) else (float("nan"), float("nan"))
 
 
-def floor(su, calls: list, replay: int) -> dict:
-    """DAQP's own clocks on the QPs of our RTI at the recorded points (summed over craft): our
-    back end itself, warm-started as in the loop, its clocks read from the QpResult."""
-    rti = _rti(su)
-    per_step, bad = [], 0
+def floor(su, calls: list, replay: int, daqp_alone: bool = False) -> dict:
+    """Our QP back end alone on the QPs of our RTI at the recorded points, warm-started as in
+    the loop: its wall time per step (the batched equality step, DAQP where an inequality
+    binds). ``daqp_alone``: DAQP on every block instead, by its own clocks (summed over craft)."""
+
+    rti = _rti(su, equality_step=not daqp_alone)
+    per_step, bad, by_daqp = [], 0, 0
     for q, J, bl, bu in _qps(rti, calls, replay):
+        t0 = time.perf_counter()
         res = rti.qp.solve(q, J, bl, bu)
-        per_step.append(res.clock)
+        per_step.append(res.clock if daqp_alone else time.perf_counter() - t0)
         bad += int(np.isnan(res.dz).any(axis=1).sum())
-    return {"per_step": per_step, "note": f"{len(per_step)} steps, {bad} QPs not solved"}
+        by_daqp += sum(lam is not None for lam in rti.qp.lam) if not daqp_alone else 0
+    note = f"{len(per_step)} steps, {bad} QPs not solved"
+    if not daqp_alone:
+        note += f"; {by_daqp} of {len(per_step) * rti.n} QPs went to DAQP (an inequality bound)"
+    return {"per_step": per_step, "note": note}
 
 
-def _rti(su):
-    """A fresh copy of our RTI (its own QP back end and warm start) on the run's NLP."""
+def _rti(su, **options):
+    """A fresh copy of our RTI (its own QP back end and warm start) on the run's NLP, with
+    ``options`` over the run's solver options."""
+    from dataclasses import replace
+
     from hoverform.solvers import make
 
-    rti = make(su.cfg.solver)
+    cfg = su.cfg.solver
+    rti = make(replace(cfg, options={**cfg.options, **options}) if options else cfg)
     rti.build(su.controller.ocp.nlp)
     return rti
 
@@ -365,7 +378,8 @@ def run_case(case: str, steps: int, replay: int, craft: int) -> dict:
            **setup_s, "rows": {}}
     out["rows"]["ours: controller step (rti_daqp)"] = {"per_step": list(ours_step), "note": "measurement to inputs"}
     out["rows"]["ours: solve (rti_daqp)"] = {"per_step": list(ours_solve), "note": "linearise + QPs"}
-    out["rows"]["floor: DAQP on the same QPs"] = floor(su, calls, replay)
+    out["rows"]["floor: our QP back end on the same QPs"] = floor(su, calls, replay)
+    out["rows"]["DAQP alone on the same QPs (its clocks)"] = floor(su, calls, replay, daqp_alone=True)
     out["rows"]["CasADi sqpmethod+qrqp per craft (SX)"] = sqpmethod(su, calls, min(replay, 20), craft)
     out["rows"]["do-mpc make_step per craft"] = dompc(su, calls, min(replay, 20), craft)
     out["qp"] = qp_variants(su, calls, min(replay, 20), max(craft, 64))

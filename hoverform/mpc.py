@@ -165,7 +165,7 @@ class _MPC:
         tau_new = np.clip(2.0 * (node_pos - p0[:, None]) / span - 1.0, -1.0, 1.0)
         N = self.ocp.N
         L = self.ocp.coll.interpolation_matrix(tau_new.ravel()).reshape(-1, N, N)   # (n, N, N)
-        return np.einsum("inm,imk->ink", L, xs), np.einsum("inm,imk->ink", L, Us)
+        return L @ xs, L @ Us
 
 
 class SpatialMPC(_MPC):

@@ -28,16 +28,14 @@ zero progress speed, spec 5). Units: m, m/s.
 
 from __future__ import annotations
 
-import os
 import shutil
 import warnings
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path as FilePath
 
 import numpy as np
 
-from . import disk
+from . import disk, threads
 from .config import ReferenceConfig
 from .errors import ArgumentError
 from .formation import Formation, rotate
@@ -46,8 +44,8 @@ from .path import OK, Path
 GRID = 0.002      # m, finest table resolution along each craft's own arc length
 MAX_CELLS = 8000  # table cells per craft at most: long (scaled) paths get a coarser grid
 REFERENCE_STEP = 10  # every 10th sample of each reference path is kept for plots and logs
-THREADS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
-# threads that make the tables (the projection of 256 members, in BANDs, on 2 cores: 1.8x faster than on one)
+# the tables are made on threads (hoverform.threads; the projection of 256 members, in BANDs, on 2
+# cores: 1.8x faster than on one)
 BAND = 8
 """Craft projected in one call when the tables are made: long enough NumPy loops for the threads
 to run side by side (each point's projection is its own: the same values in any band)."""
@@ -60,12 +58,9 @@ DISK_BYTES = 2 * 1024 ** 3
 
 
 def each_craft(fn, n: int) -> list:
-    """[fn(0), ..., fn(n - 1)], on THREADS threads when n is large enough to pay (fn writes its
-    own craft's rows; NumPy lets go of the GIL inside its loops)."""
-    if n < 2 * THREADS:
-        return [fn(k) for k in range(n)]
-    with ThreadPoolExecutor(THREADS) as pool:
-        return list(pool.map(fn, range(n)))
+    """[fn(0), ..., fn(n - 1)] for craft (or bands) 0 .. n - 1, on the library's threads when n
+    is large enough to pay (fn writes its own craft's rows)."""
+    return threads.each(fn, n) if n >= 2 * threads.THREADS else [fn(k) for k in range(n)]
 
 
 def _read_only(*arrays: np.ndarray) -> None:

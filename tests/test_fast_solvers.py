@@ -84,6 +84,52 @@ def test_a_whole_qp_assembled_from_the_blocks_is_the_whole_nlps_qp(qp):
     assert plans[0].f == pytest.approx(plans[1].f, rel=1e-9)
 
 
+def _daqp_qps(equality_step: bool, n_craft=3):
+    """An rti_daqp on the test problem and its QPs at the cold guess, clipped as its back end sees them."""
+    ocp, p, x0 = _problem(n_craft=n_craft)
+    s = make(SolverConfig(name="rti_daqp", options={"equality_step": equality_step, "codegen": False}))
+    s.build(ocp.nlp)
+    q, J, bl, bu, _ = s.qp_at(x0.reshape(s.n, -1), np.asarray(p, float).reshape(s.n, -1))
+    return s, q, np.ascontiguousarray(J), s.qp.clip(bl), s.qp.clip(bu)
+
+
+def test_the_equality_step_is_daqps_solution_where_no_inequality_binds():
+    """Where the minimiser under the equalities alone meets every bound and inequality, it is the
+    QP's solution: DAQP's, to its tolerance. Where a bound binds, that block goes to DAQP."""
+    s, q, J, bl, bu = _daqp_qps(True)
+    nz = s.nz
+    dz, solved = s.qp.equality_step(q, J, bl, bu)
+    ref = [s.qp.daqp.solve(s.qp.H, q[i], J[i], bu[i], bl[i], s.qp.sense)[0] for i in range(s.n)]
+    assert solved.all()
+    np.testing.assert_allclose(dz, ref, rtol=0, atol=1e-8)
+    eq = s.qp.eq
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", J[:, eq], dz), bl[:, nz + eq], rtol=0, atol=1e-8)
+    # block 1's first thrust capped below its free optimum: that bound binds there only
+    tau1 = osp.N_XI
+    bu[1, tau1] = dz[1, tau1] - 0.05
+    dz2, solved2 = s.qp.equality_step(q, J, bl, bu)
+    assert solved2.tolist() == [True, False, True]
+    res = s.qp.solve(q, J, bl, bu)
+    ref1 = s.qp.daqp.solve(s.qp.H, q[1], J[1], bu[1], bl[1], s.qp.sense)[0]
+    assert res.ok and res.dz[1, tau1] == pytest.approx(bu[1, tau1], abs=1e-9)
+    np.testing.assert_allclose(res.dz[1], ref1, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.dz[[0, 2]], dz[[0, 2]], rtol=0, atol=0)
+    s.qp.tol = 1e-15                     # the equalities' residual (~1e-9) now fails the gate: DAQP everywhere
+    assert not s.qp.equality_step(q, J, bl, bu)[1].any()
+    np.testing.assert_allclose(s.qp.solve(q, J, bl, bu).dz, [ref[0], ref1, ref[2]], rtol=0, atol=1e-12)
+
+
+def test_with_and_without_the_equality_step_the_same_plans():
+    """A closed loop of the thesis case: the same figures with the step as with DAQP alone."""
+    runs = [hoverform.run(RunConfig(solver=SolverConfig(name="rti_daqp", options={"equality_step": e}), max_steps=60))
+            for e in (True, False)]
+    a, b = (r.steps for r in runs)
+    assert runs[0].summary["status"] == runs[1].summary["status"]
+    for c in ("x", "y", "tau1", "tau2", "formation_err"):
+        np.testing.assert_allclose(a[c], b[c], rtol=0, atol=1e-6, err_msg=c)
+    assert runs[0].summary["formation_err_max_m"] == pytest.approx(runs[1].summary["formation_err_max_m"], abs=1e-8)
+
+
 def test_an_unknown_qp_back_end_is_a_one_line_config_error_before_any_build():
     from hoverform.errors import ConfigError
 

@@ -230,7 +230,7 @@ def test_the_last_tables_are_reused_for_equal_inputs_only_and_are_read_only():
 
 
 def test_tables_made_on_threads_equal_the_tables_made_in_one(monkeypatch):
-    """Craft by craft on 3 threads or on 1 (each_craft): the same tables, bit for bit,
+    """Craft by craft on 3 threads or on 1 (hoverform.threads): the same tables, bit for bit,
     the approximation's knots in craft order included."""
     from hoverform import reference
     from hoverform.config import ReferenceConfig
@@ -239,7 +239,7 @@ def test_tables_made_on_threads_equal_the_tables_made_in_one(monkeypatch):
                     reference=ReferenceConfig(offset="approximated"))
     made = []
     for threads in (1, 3):
-        monkeypatch.setattr(reference, "THREADS", threads)
+        monkeypatch.setattr(reference.threads, "THREADS", threads)
         reference.forget()
         made.append(validate(cfg).refs)
     one, many = made

@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from .. import threads
 from ..errors import ConfigError
 
 #: options of the CasADi conic plug-ins (quiet, and a failed QP reported, not raised)
@@ -96,10 +97,18 @@ class QpBackend(ABC):
 
 class Daqp(QpBackend):
     """DAQP's dual active-set method on each block's dense QP, warm-started from its last
-    multipliers (``daqp``: settings for daqp.solve, e.g. primal_tol)."""
+    multipliers (``daqp``: settings for daqp.solve, e.g. primal_tol).
+
+    With ``equality_step`` (the default) every block is first solved at once under its
+    equalities alone (``equality_step``: the range-space solution, batched NumPy). Where
+    that step meets every bound and inequality to DAQP's primal_tol it is the QP's unique
+    solution (no inequality binds: DAQP returns the same point), and DAQP solves only the
+    blocks where one binds."""
 
     name, inf = "daqp", 1e30
     ITERATION_LIMIT = -4   # DAQP's exit flag for a QP stopped at its iteration limit
+    PRIMAL_TOL = 1e-6      # DAQP's default primal_tol
+    BAND = 128             # blocks per equality step on a thread (1025 blocks on 2 threads: 1.9x faster)
 
     def setup(self, H, J, eq, n):
         try:
@@ -112,12 +121,58 @@ class Daqp(QpBackend):
         self.sense = np.r_[np.zeros(nz), np.where(eq, 5, 0)].astype(np.int32)
         self.lam = [None] * n
         self.settings = dict(self.options.daqp)
+        self.eq, self.ineq = np.flatnonzero(eq), np.flatnonzero(~eq)
+        # H = R'R; R^-1 once (H never changes): the equality step's change of variables y = R dz
+        self.Rinv = np.linalg.inv(np.linalg.cholesky(self.H).T)
+        self.tol = float(self.settings.get("primal_tol", self.PRIMAL_TOL))
+
+    def equality_step(self, q, J, bl, bu) -> tuple[np.ndarray, np.ndarray]:
+        """(dz, solved): each QP's minimiser under its equalities alone (n, nz), and whether it
+        meets its equalities, every bound and every inequality to primal_tol (then it is the
+        QP's solution).
+
+        With y = R dz, M = J_eq R^-1 and v = R^-T q the QP under J_eq dz = b is
+        min 1/2 |y|^2 + v'y s.t. M y = b, solved by (M M') lam = b + M v, y = M' lam - v."""
+        n, nz = q.shape
+        M = (J[:, self.eq].reshape(-1, nz) @ self.Rinv).reshape(n, -1, nz)
+        v = q @ self.Rinv
+        rhs = bl[:, nz + self.eq] + (M @ v[..., None])[..., 0]
+        Mt = np.swapaxes(M, 1, 2)
+        try:
+            lam = np.linalg.solve(M @ Mt, rhs[..., None])
+        except np.linalg.LinAlgError:      # a singular block: DAQP sorts them all out
+            return np.full_like(q, np.nan), np.zeros(n, bool)
+        dz = ((Mt @ lam)[..., 0] - v) @ self.Rinv.T
+        Jdz = (J @ dz[..., None])[..., 0]
+        eq, ineq = nz + self.eq, nz + self.ineq
+        # M M' squares M's condition: the equalities hold to ~1e-9 here (DAQP's: ~1e-14), and a
+        # block whose residual passes primal_tol goes to DAQP like one whose inequality binds
+        viol = np.maximum.reduce([np.max(np.maximum(bl[:, :nz] - dz, dz - bu[:, :nz]), axis=1),
+                                  np.max(np.maximum(bl[:, ineq] - Jdz[:, self.ineq], Jdz[:, self.ineq] - bu[:, ineq]),
+                                         axis=1, initial=-np.inf),
+                                  np.max(np.abs(Jdz[:, self.eq] - bl[:, eq]), axis=1)])
+        return dz, np.isfinite(viol) & (viol <= self.tol) & np.isfinite(dz).all(axis=1)
+
+    def _equality_steps(self, q, J, bl, bu):
+        """``equality_step`` in BANDs of blocks on the library's threads (one call when few)."""
+        n = len(q)
+        if n < 2 * self.BAND or threads.THREADS == 1:
+            return self.equality_step(q, J, bl, bu)
+        edges = np.linspace(0, n, -(-n // self.BAND) + 1).astype(int)
+        parts = threads.each(lambda k: self.equality_step(*(a[edges[k]:edges[k + 1]] for a in (q, J, bl, bu))),
+                             len(edges) - 1)
+        return np.concatenate([dz for dz, _ in parts]), np.concatenate([ok for _, ok in parts])
 
     def solve(self, q, J, bl, bu):
         bl, bu = self.clip(bl), self.clip(bu)
-        dz = np.empty_like(q)
-        flags, iters, clock = [], 0, 0.0
-        for i in range(len(q)):
+        if self.options.equality_step:
+            dz, solved = self._equality_steps(q, J, bl, bu)
+        else:
+            dz, solved = np.empty_like(q), np.zeros(len(q), bool)
+        flags, iters, clock = [], int(solved.any()), 0.0
+        for i in np.flatnonzero(solved):
+            self.lam[i] = None          # no inequality active: DAQP, if needed next, starts from its equalities
+        for i in np.flatnonzero(~solved):
             kw = {"dual_start": self.lam[i]} if self.lam[i] is not None else {}
             x, _, flag, info = self.daqp.solve(self.H, q[i], np.ascontiguousarray(J[i]), bu[i], bl[i],
                                                self.sense, **kw, **self.settings)

@@ -47,6 +47,7 @@ class RtiOptions(Options):
     init_iter: int = 30           # QPs of the first (untimed) plan, from the cold guess
     blocks: bool = True           # false: the whole NLP as one QP
     daqp: dict = field(default_factory=dict)         # daqp: DAQP settings, e.g. primal_tol
+    equality_step: bool = True    # daqp: all blocks first under their equalities alone, batched (Daqp)
     conic: str = "daqp"           # conic: the CasADi conic plug-in
     qp_options: dict = field(default_factory=dict)   # conic, qpsolvers: that QP solver's own options
     threads: int = 1              # conic: > 1 maps the blocks' QPs over that many threads
@@ -60,6 +61,7 @@ class RtiOptions(Options):
         check_bool("solver.options.codegen", self.codegen)
         check_int("solver.options.init_iter", self.init_iter, lo=1)
         check_bool("solver.options.blocks", self.blocks)
+        check_bool("solver.options.equality_step", self.equality_step)
         check_int("solver.options.threads", self.threads, lo=1)
         for key in ("daqp", "qp_options", "osqp"):
             check_mapping(f"solver.options.{key}", getattr(self, key))
@@ -141,7 +143,7 @@ class RealTimeIteration(Solver):
         f per block, grad and dz per block or assembled."""
         grad, dz = grad.reshape(len(f), -1), dz.reshape(len(f), -1)
         if self.H is not None:
-            quad = np.einsum("ij,jk,ik->i", dz, self.H, dz)
+            quad = np.sum((dz @ self.H) * dz, axis=1)     # a BLAS product: einsum's loop is 30x slower at 1024 blocks
         else:
             quad = np.array([float(ca.bilin(self.H_sparse, dz[0], dz[0]))])
         return float(np.sum(f + np.sum(grad * dz, axis=1) + 0.5 * quad))

@@ -1,0 +1,30 @@
+"""The library's threads: how many, and one map over them.
+
+NumPy lets go of the GIL inside its loops, matrix products and solves, so work
+split into long enough pieces runs side by side. BLAS is held to one thread of
+its own meanwhile: its threads and ours would fight over the same cores
+(measured: the QPs' batched equality step of 1025 blocks, 73-82 ms on one of our
+threads with BLAS on one, 85-107 ms with BLAS on two; 32-46 ms on two of ours).
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+THREADS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
+_blas = None     # threadpoolctl's controller of the loaded BLAS, made on first use (it scans the libraries)
+
+
+def each(fn, n: int) -> list:
+    """[fn(0), ..., fn(n - 1)], on THREADS threads when n is large enough to pay (each fn(k)
+    its own piece of the work, writing only its own outputs)."""
+    global _blas
+    if n < 2 or THREADS == 1:
+        return [fn(k) for k in range(n)]
+    if _blas is None:
+        from threadpoolctl import ThreadpoolController
+
+        _blas = ThreadpoolController()
+    with _blas.limit(limits=1, user_api="blas"), ThreadPoolExecutor(min(THREADS, n)) as pool:
+        return list(pool.map(fn, range(n)))
