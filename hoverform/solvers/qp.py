@@ -101,14 +101,14 @@ class Daqp(QpBackend):
 
     With ``equality_step`` (the default) every block is first solved at once under its
     equalities alone (``equality_step``: the range-space solution, batched NumPy). Where
-    that step meets every bound and inequality to DAQP's primal_tol it is the QP's unique
-    solution (no inequality binds: DAQP returns the same point), and DAQP solves only the
-    blocks where one binds."""
+    that step meets its equalities, every bound and every inequality to DAQP's primal_tol
+    it is the QP's unique solution (no inequality binds: DAQP returns the same point), and
+    DAQP solves only the other blocks."""
 
     name, inf = "daqp", 1e30
     ITERATION_LIMIT = -4   # DAQP's exit flag for a QP stopped at its iteration limit
     PRIMAL_TOL = 1e-6      # DAQP's default primal_tol
-    BAND = 128             # blocks per equality step on a thread (1025 blocks on 2 threads: 1.9x faster)
+    BAND = 128             # blocks per equality step on a thread (1025 blocks on 2 threads: 1.0-2.3x, by the load)
 
     def setup(self, H, J, eq, n):
         try:
@@ -123,7 +123,10 @@ class Daqp(QpBackend):
         self.settings = dict(self.options.daqp)
         self.eq, self.ineq = np.flatnonzero(eq), np.flatnonzero(~eq)
         # H = R'R; R^-1 once (H never changes): the equality step's change of variables y = R dz
-        self.Rinv = np.linalg.inv(np.linalg.cholesky(self.H).T)
+        try:
+            self.Rinv = np.linalg.inv(np.linalg.cholesky(self.H).T)
+        except np.linalg.LinAlgError:      # H not positive definite: DAQP alone (it will say so)
+            self.Rinv = None
         self.tol = float(self.settings.get("primal_tol", self.PRIMAL_TOL))
 
     def equality_step(self, q, J, bl, bu) -> tuple[np.ndarray, np.ndarray]:
@@ -165,7 +168,7 @@ class Daqp(QpBackend):
 
     def solve(self, q, J, bl, bu):
         bl, bu = self.clip(bl), self.clip(bu)
-        if self.options.equality_step:
+        if self.options.equality_step and self.Rinv is not None:
             dz, solved = self._equality_steps(q, J, bl, bu)
         else:
             dz, solved = np.empty_like(q), np.zeros(len(q), bool)
