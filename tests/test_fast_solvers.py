@@ -98,6 +98,7 @@ def test_the_equality_step_is_daqps_solution_where_no_inequality_binds():
     QP's solution: DAQP's, to its tolerance. Where a bound binds, that block goes to DAQP."""
     s, q, J, bl, bu = _daqp_qps(True)
     nz = s.nz
+    assert s.qp.fix_cols.tolist() == list(range(osp.N_XI))      # the initial state: eliminated, not solved for
     dz, solved = s.qp.equality_step(q, J, bl, bu)
     ref = [s.qp.daqp.solve(s.qp.H, q[i], J[i], bu[i], bl[i], s.qp.sense)[0] for i in range(s.n)]
     assert solved.all()

@@ -122,11 +122,24 @@ class Daqp(QpBackend):
         self.lam = [None] * n
         self.settings = dict(self.options.daqp)
         self.eq, self.ineq = np.flatnonzero(eq), np.flatnonzero(~eq)
-        # H = R'R; R^-1 once (H never changes): the equality step's change of variables y = R dz
+        # equalities on one variable each (the initial state: dz_c = b / J_rc) fix it: the
+        # equality step eliminates them and solves for the other variables under the other rows
+        per_row = np.bincount(np.asarray(J.row()), minlength=J.size1())
+        fix = [r for r in self.eq if per_row[r] == 1]
+        cols = np.repeat(np.arange(J.size2()), np.diff(np.asarray(J.colind())))
+        col_of = dict(zip(np.asarray(J.row()).tolist(), cols.tolist())) if fix else {}
+        self.fix_rows = np.array(fix, int)
+        self.fix_cols = np.array([col_of[r] for r in fix], int)
+        if len(set(self.fix_cols.tolist())) < len(fix):     # two rows on one variable: no elimination
+            self.fix_rows = self.fix_cols = np.zeros(0, int)
+        self.rest = np.setdiff1d(self.eq, self.fix_rows)
+        self.free = np.setdiff1d(np.arange(nz), self.fix_cols)
+        # H_ff = R'R on the free variables; R^-1 once (H never changes): the change of variables y = R dz
         try:
-            self.Rinv = np.linalg.inv(np.linalg.cholesky(self.H).T)
+            self.Rinv = np.linalg.inv(np.linalg.cholesky(self.H[np.ix_(self.free, self.free)]).T)
         except np.linalg.LinAlgError:      # H not positive definite: DAQP alone (it will say so)
             self.Rinv = None
+        self.H_fixed_free = self.H[np.ix_(self.fix_cols, self.free)]
         self.tol = float(self.settings.get("primal_tol", self.PRIMAL_TOL))
 
     def equality_step(self, q, J, bl, bu) -> tuple[np.ndarray, np.ndarray]:
@@ -134,18 +147,23 @@ class Daqp(QpBackend):
         meets its equalities, every bound and every inequality to primal_tol (then it is the
         QP's solution).
 
-        With y = R dz, M = J_eq R^-1 and v = R^-T q the QP under J_eq dz = b is
-        min 1/2 |y|^2 + v'y s.t. M y = b, solved by (M M') lam = b + M v, y = M' lam - v."""
+        The fixed variables first (dz_F = b_F / J_F); then, on the free ones, with y = R dz_f,
+        M = J_eq,f R^-1 and v = R^-T (q_f + H_fF dz_F), the QP under J_eq,f dz_f = b - J_eq,F dz_F
+        is min 1/2 |y|^2 + v'y s.t. M y = b', solved by (M M') lam = b' + M v, y = M' lam - v."""
         n, nz = q.shape
-        M = (J[:, self.eq].reshape(-1, nz) @ self.Rinv).reshape(n, -1, nz)
-        v = q @ self.Rinv
-        rhs = bl[:, nz + self.eq] + (M @ v[..., None])[..., 0]
+        free, fix = self.free, self.fix_cols
+        dF = bl[:, nz + self.fix_rows] / J[:, self.fix_rows, fix]
+        Jr = J[:, self.rest]
+        b = bl[:, nz + self.rest] - (Jr[:, :, fix] @ dF[..., None])[..., 0]
+        M = (Jr[:, :, free].reshape(-1, len(free)) @ self.Rinv).reshape(n, -1, len(free))
+        v = (q[:, free] + dF @ self.H_fixed_free) @ self.Rinv
         Mt = np.swapaxes(M, 1, 2)
         try:
-            lam = np.linalg.solve(M @ Mt, rhs[..., None])
+            lam = np.linalg.solve(M @ Mt, (b + (M @ v[..., None])[..., 0])[..., None])
         except np.linalg.LinAlgError:      # a singular block: DAQP sorts them all out
             return np.full_like(q, np.nan), np.zeros(n, bool)
-        dz = ((Mt @ lam)[..., 0] - v) @ self.Rinv.T
+        dz = np.empty_like(q)
+        dz[:, free], dz[:, fix] = ((Mt @ lam)[..., 0] - v) @ self.Rinv.T, dF
         Jdz = (J @ dz[..., None])[..., 0]
         eq, ineq = nz + self.eq, nz + self.ineq
         # M M' squares M's condition: the equalities hold to ~1e-9 here (DAQP's: ~1e-14), and a
