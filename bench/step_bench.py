@@ -119,7 +119,6 @@ def floor(su, calls: list, replay: int, daqp_alone: bool = False) -> dict:
     """Our QP back end alone on the QPs of our RTI at the recorded points, warm-started as in
     the loop: its wall time per step (the batched equality step, DAQP where an inequality
     binds). ``daqp_alone``: DAQP on every block instead, by its own clocks (summed over craft)."""
-
     rti = _rti(su, equality_step=not daqp_alone)
     per_step, bad, by_daqp = [], 0, 0
     for q, J, bl, bu in _qps(rti, calls, replay):

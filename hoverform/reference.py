@@ -57,12 +57,6 @@ DISK_BYTES = 2 * 1024 ** 3
 """Reference tables kept on disk at most (bytes); the least recently used go first."""
 
 
-def each_craft(fn, n: int) -> list:
-    """[fn(0), ..., fn(n - 1)] for craft (or bands) 0 .. n - 1, on the library's threads when n
-    is large enough to pay (fn writes its own craft's rows)."""
-    return threads.each(fn, n) if n >= 2 * threads.THREADS else [fn(k) for k in range(n)]
-
-
 def _read_only(*arrays: np.ndarray) -> None:
     """Tables may be shared by several runs (``build``): nothing writes to them."""
     for a in arrays:
@@ -150,7 +144,7 @@ class References:
                 self.s_of_sigma[k], d_of_sigma[k] = pr.s[at:at + len(sigma)], pr.d[at:at + len(sigma)]
                 valid[k] = pr.status[at:at + len(sigma)] == OK
 
-        each_craft(project, -(-n_craft // BAND))
+        threads.each(project, -(-n_craft // BAND))
         start = int(np.searchsorted(sigma, profile.s_start - 1e-12))
         # V_c starts on a table point, so that every member starts exactly in its slot
         self.profile = profile = replace(profile, s_start=float(sigma[start]))
@@ -264,7 +258,7 @@ class References:
             self.d_exact[k] = np.interp(xk, sk, dk)
             return np.interp(knots, sig, sk), np.interp(knots, sig, dk)
 
-        self._approx_knots = each_craft(tabulate, n_craft)
+        self._approx_knots = threads.each(tabulate, n_craft)
         self.d_ref = self.d_exact if self.cfg.offset == "exact" else self.d_approx
 
     @property
@@ -278,7 +272,7 @@ class References:
                 s_kn, d_kn = self._approx_knots[k]
                 self._d_approx[k] = smoothstep(s_kn, d_kn, self.craft_nodes(k)[0])
 
-            each_craft(approximate, len(self._approx_knots))
+            threads.each(approximate, len(self._approx_knots))
             _read_only(self._d_approx)
         return self._d_approx
 

@@ -17,10 +17,10 @@ _blas = None     # threadpoolctl's controller of the loaded BLAS, made on first 
 
 
 def each(fn, n: int) -> list:
-    """[fn(0), ..., fn(n - 1)], on THREADS threads when n is large enough to pay (each fn(k)
-    its own piece of the work, writing only its own outputs)."""
+    """[fn(0), ..., fn(n - 1)], on THREADS threads when n is large enough to pay (two pieces
+    a thread at least; each fn(k) its own piece of the work, writing only its own outputs)."""
     global _blas
-    if n < 2 or THREADS == 1:
+    if THREADS == 1 or n < 2 * THREADS:
         return [fn(k) for k in range(n)]
     if _blas is None:
         from threadpoolctl import ThreadpoolController
