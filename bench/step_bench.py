@@ -147,10 +147,11 @@ def _rti(su, **options):
 
 
 def _qps(rti, calls: list, replay: int):
-    """Per recorded step (after the untimed first plan): the (q, J, bl, bu) of rti's QPs there."""
+    """Per recorded step (after the untimed first plan): the (q, J, bl, bu) of rti's QPs there,
+    copied (the compiled linearisation's outputs are views of one buffer, valid until its next call)."""
     for p, x0 in calls[1:replay + 1]:
         q, J, bl, bu, _ = rti.qp_at(x0.reshape(rti.n, rti.nz), p.reshape(rti.n, rti.np_))
-        yield q, np.ascontiguousarray(J), rti.qp.clip(bl), rti.qp.clip(bu)
+        yield np.array(q), np.array(J, order="C"), rti.qp.clip(bl), rti.qp.clip(bu)
 
 
 def qp_variants(su, calls: list, replay: int, craft: int) -> dict:

@@ -1,5 +1,6 @@
 """bench.step_bench: the side-by-side step benchmark runs and reports every row (no timing asserted)."""
 
+import numpy as np
 import pytest
 
 from bench import step_bench
@@ -28,6 +29,18 @@ def test_a_short_run_reports_every_row_with_its_accuracy():
                        "  + daqp.solve on the condensed QP (14 variables)"}
     assert all(len(r["per_qp"]) >= 2 for r in qp.values())
     assert "| daqp.Model update(A) + solve |" in step_bench.qp_table(res["qp"])
+
+
+def test_the_replayed_qps_are_each_steps_own():
+    """The compiled linearisation writes every call into one buffer: each replayed step keeps its own QP."""
+    su, _, calls, _ = step_bench.closed_loop("small", 4)
+    rti = step_bench._rti(su)
+    qps = list(step_bench._qps(rti, calls, 3))
+    for (p, x0), qp in zip(calls[1:4], qps):
+        fresh = rti.qp_at(x0.reshape(rti.n, rti.nz), p.reshape(rti.n, rti.np_))
+        np.testing.assert_array_equal(qp[0], fresh[0])
+        np.testing.assert_array_equal(qp[1], fresh[1])
+    assert not np.array_equal(qps[0][1], qps[2][1])
 
 
 @pytest.mark.parametrize("argv, why", [(["--cases", "huge"], "unknown case 'huge'"),
