@@ -44,6 +44,17 @@ LIMIT_STATUSES = ("maximum iterations reached", "max_iter_reached", "MAX_ITER", 
 QP_TOL = 1e-5   # max violation of the linearised constraints for a conic QP to count as solved
 
 
+def _sub(rows: np.ndarray, cols: np.ndarray) -> tuple:
+    """The index of J[:, rows][:, :, cols] for a stack J (n, ., .): slices where both are runs
+    of consecutive indices (a view, whose rows BLAS reads in place), else a grid (a copy)."""
+    def run(i):
+        return len(i) > 0 and bool(np.all(np.diff(i) == 1))
+
+    if run(rows) and run(cols):
+        return np.s_[:, rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
+    return np.s_[:, rows[:, None], cols[None, :]]
+
+
 def check_conic(name: str, plugin) -> str:
     """``plugin`` if it is one of QP_OPTIONS that this CasADi has, else a ConfigError naming ``name``."""
     if plugin not in QP_OPTIONS or not ca.has_conic(plugin):
@@ -134,6 +145,7 @@ class Daqp(QpBackend):
             self.fix_rows = self.fix_cols = np.zeros(0, int)
         self.rest = np.setdiff1d(self.eq, self.fix_rows)
         self.free = np.setdiff1d(np.arange(nz), self.fix_cols)
+        self.sub_free, self.sub_fixed = _sub(self.rest, self.free), _sub(self.rest, self.fix_cols)
         # H_ff = R'R on the free variables; R^-1 once (H never changes): the change of variables y = R dz
         try:
             self.Rinv = np.linalg.inv(np.linalg.cholesky(self.H[np.ix_(self.free, self.free)]).T)
@@ -153,9 +165,8 @@ class Daqp(QpBackend):
         n, nz = q.shape
         free, fix = self.free, self.fix_cols
         dF = bl[:, nz + self.fix_rows] / J[:, self.fix_rows, fix]
-        Jr = J[:, self.rest]
-        b = bl[:, nz + self.rest] - (Jr[:, :, fix] @ dF[..., None])[..., 0]
-        M = (Jr[:, :, free].reshape(-1, len(free)) @ self.Rinv).reshape(n, -1, len(free))
+        b = bl[:, nz + self.rest] - (J[self.sub_fixed] @ dF[..., None])[..., 0]
+        M = J[self.sub_free] @ self.Rinv        # J_eq,f a view: no copy (fancy indexing's is 4x slower)
         v = (q[:, free] + dF @ self.H_fixed_free) @ self.Rinv
         Mt = np.swapaxes(M, 1, 2)
         try:
