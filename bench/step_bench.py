@@ -117,8 +117,8 @@ def _stats(per_step: list) -> tuple[float, float]:
 
 def floor(su, calls: list, replay: int, daqp_alone: bool = False) -> dict:
     """Our QP back end alone on the QPs of our RTI at the recorded points, warm-started as in
-    the loop: its wall time per step (the batched equality step, DAQP where an inequality
-    binds). ``daqp_alone``: DAQP on every block instead, by its own clocks (summed over craft)."""
+    the loop: its wall time per step (the batched equality step, DAQP where its point fails the
+    gate: a bound or inequality violated, or the equalities' residual above primal_tol). ``daqp_alone``: DAQP on every block instead, by its own clocks (summed over craft)."""
     rti = _rti(su, equality_step=not daqp_alone)
     per_step, bad, by_daqp = [], 0, 0
     for q, J, bl, bu in _qps(rti, calls, replay):
@@ -129,7 +129,7 @@ def floor(su, calls: list, replay: int, daqp_alone: bool = False) -> dict:
         by_daqp += sum(lam is not None for lam in rti.qp.lam) if not daqp_alone else 0
     note = f"{len(per_step)} steps, {bad} QPs not solved"
     if not daqp_alone:
-        note += f"; {by_daqp} of {len(per_step) * rti.n} QPs went to DAQP (an inequality bound)"
+        note += f"; {by_daqp} of {len(per_step) * rti.n} QPs went to DAQP (the equality step failed its gate)"
     return {"per_step": per_step, "note": note}
 
 

@@ -15,7 +15,7 @@ def test_a_short_run_reports_every_row_with_its_accuracy():
                          "CasADi sqpmethod+qrqp per craft (SX)", "do-mpc make_step per craft"}
     assert len(rows["ours: controller step (rti_daqp)"]["per_step"]) == 5          # the first plan is untimed
     assert rows["floor: our QP back end on the same QPs"]["note"] == (
-        "2 steps, 0 QPs not solved; 0 of 8 QPs went to DAQP (an inequality bound)")
+        "2 steps, 0 QPs not solved; 0 of 8 QPs went to DAQP (the equality step failed its gate)")
     assert rows["DAQP alone on the same QPs (its clocks)"]["note"] == "2 steps, 0 QPs not solved"
     for name in ("floor: our QP back end on the same QPs", "DAQP alone on the same QPs (its clocks)"):
         floor = rows[name]["per_step"]      # wall of our back end; DAQP's own clocks
