@@ -118,7 +118,8 @@ def _stats(per_step: list) -> tuple[float, float]:
 def floor(su, calls: list, replay: int, daqp_alone: bool = False) -> dict:
     """Our QP back end alone on the QPs of our RTI at the recorded points, warm-started as in
     the loop: its wall time per step (the batched equality step, DAQP where its point fails the
-    gate: a bound or inequality violated, or the equalities' residual above primal_tol). ``daqp_alone``: DAQP on every block instead, by its own clocks (summed over craft)."""
+    gate: a bound or inequality violated, or the equalities' residual above primal_tol).
+    ``daqp_alone``: DAQP on every block instead, by its own clocks (summed over craft)."""
     rti = _rti(su, equality_step=not daqp_alone)
     per_step, bad, by_daqp = [], 0, 0
     for q, J, bl, bu in _qps(rti, calls, replay):
