@@ -268,3 +268,17 @@ def test_a_failed_rti_qp_is_solved_as_the_full_nlp_before_braking(monkeypatch):
     assert s["solver_rescues"] == 4 and s["solver_failures"] == 0
     per = r.steps[r.steps.craft == 0]
     assert (per.solver_result == "rescued").sum() == 4 and per.solver_ok.all()
+
+
+@pytest.mark.parametrize("rows, cols", [([5, 6, 7], [2, 3]), ([5, 7], [2, 3]), ([1, 2], [0, 4]), ([3], []),
+                                        ([0, 1, 2, 3], [1, 2, 3, 4])])
+def test_the_equality_steps_sub_matrix_index_is_fancy_indexing(rows, cols):
+    """Daqp's J_eq,f index: the same values as fancy indexing, and a view (no copy) where both are runs."""
+    from hoverform.solvers.qp import _sub
+
+    J = np.arange(3 * 8 * 5, dtype=float).reshape(3, 8, 5)
+    rows, cols = np.array(rows, int), np.array(cols, int)
+    sub = J[_sub(rows, cols)]
+    np.testing.assert_array_equal(sub, J[:, rows][:, :, cols])
+    runs = len(cols) > 0 and np.all(np.diff(rows) == 1) and np.all(np.diff(cols) == 1)
+    assert np.shares_memory(sub, J) == bool(runs)
