@@ -439,6 +439,8 @@ def brake_length(cfg: ReferenceConfig, drag_per_m: float | None, speed_ratio: fl
     """
     if drag_per_m is None:
         return 0.0
+    if not drag_per_m > 0.0:     # du/m underflows to 0 for a du near the least float: no ramp is long enough
+        return float("inf")
     return 1.5 * (speed_ratio * cfg.u_ref - cfg.start_speed) / (BRAKE_SHARE * drag_per_m)
 
 

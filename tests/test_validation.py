@@ -16,7 +16,7 @@ import math
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import hoverform
@@ -164,6 +164,7 @@ FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCh
 
 @FUZZ
 @given(path=st.sampled_from(ALL_LEAVES + GROUPS), value=JUNK)
+@example(path="vehicle.du", value=5e-324)       # du/m underflowed to 0: the braking ramp divided by it
 def test_any_value_in_any_field_is_valid_or_a_config_error(path, value):
     outcome(with_value(path, value))
 
