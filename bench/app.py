@@ -29,8 +29,10 @@ How a sweep runs
 bench drives the launcher itself instead of Hydra's sweeper because a custom
 sweeper has to be a ``hydra_plugins`` package; the planning and validation
 (:mod:`bench.plan`) are a few functions, and any Hydra launcher works unchanged (they all take a
-list of override lists). Hydra's own commands (``--help``, ``--cfg``,
-``--info``, shell completion) go through Hydra unchanged.
+list of override lists). Only Hydra's public API is used: ``hydra.initialize_config_dir``
+and the ConfigLoader it sets up (:class:`bench.plan.Session`), ``hydra.core.utils.run_job``,
+the launcher plug-in; Hydra's own commands (``--help``, ``--cfg``, ``--info``, shell
+completion) go to ``hydra.main`` unchanged.
 
 Each job (:func:`bench.job.job`) writes ``config.yaml``, ``steps.parquet``, ``run.rrd``
 and last, atomically, ``result.json`` (see :mod:`bench.records`), then rebuilds
@@ -58,7 +60,7 @@ from omegaconf import OmegaConf, open_dict
 
 from bench import records
 from bench.job import job
-from bench.plan import hydra_session, prepare
+from bench.plan import Callbacks, hydra_session, prepare
 from bench.config import CONF_DIR, CONFIG_NAME, BadConfig, one_line, translate
 
 
@@ -72,7 +74,6 @@ def _fail(message: str) -> None:
 
 
 def _sweep(hydra, args, config_name: str) -> int:
-    from hydra._internal.callbacks import Callbacks
     from hydra.core.plugins import Plugins
     from hydra.core.utils import JobStatus
     from hydra.types import HydraContext
@@ -176,27 +177,42 @@ def _single(hydra, args, config_name: str) -> int:
     return 0
 
 
+#: Hydra's own commands: with any of them the command line goes to ``hydra.main`` unchanged
+HYDRA_COMMANDS = ("--help", "-h", "--hydra-help", "--version", "--cfg", "-c", "--resolve", "--shell-completion",
+                  "-sc", "--info", "-i", "--experimental-rerun")
+
+
+def _parser():
+    """Hydra's command line without its own commands (those go to ``hydra.main``)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m bench", add_help=False)
+    parser.add_argument("overrides", nargs="*")
+    parser.add_argument("--run", "-r", action="store_true")
+    parser.add_argument("--multirun", "-m", action="store_true")
+    for flag, short in (("--config-path", "-cp"), ("--config-name", "-cn"), ("--config-dir", "-cd"),
+                        ("--package", "-p")):      # --package: read by --cfg only
+        parser.add_argument(flag, short)
+    return parser
+
+
 def main(argv: list[str] | None = None) -> None:
     """``python -m bench [overrides]``: plan, validate and launch a sweep (exits)."""
-    from hydra import version
-    from hydra._internal.utils import _run_hydra, get_args_parser
+    import hydra
     from hydra.types import RunMode
 
-    version.setbase("1.3")
-    parser = get_args_parser()
-    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
-    hydra_command = (args.help or args.hydra_help or args.cfg or args.info or args.shell_completion
-                     or args.resolve or getattr(args, "experimental_rerun", None))
-    if hydra_command:
-        _run_hydra(args=args, args_parser=parser, task_function=job,
-                   config_path=str(CONF_DIR), config_name=CONFIG_NAME)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a.split("=", 1)[0] in HYDRA_COMMANDS for a in argv if a.startswith("-")):
+        sys.argv = [sys.argv[0], *argv]
+        hydra.main(config_path=str(CONF_DIR), config_name=CONFIG_NAME, version_base="1.3")(job)()
         return
+    args = _parser().parse_args(argv)
     config_name = args.config_name or CONFIG_NAME
     config_dir = Path(args.config_path).resolve() if args.config_path else CONF_DIR
-    with hydra_session(config_dir, args.config_dir) as hydra:
-        mode = hydra.get_mode(config_name=config_name, overrides=args.overrides)
+    with hydra_session(config_dir, args.config_dir) as session:
+        mode = session.get_mode(config_name=config_name, overrides=args.overrides)
         if args.run or (mode == RunMode.RUN and not args.multirun):
-            code = _single(hydra, args, config_name)
+            code = _single(session, args, config_name)
         else:
-            code = _sweep(hydra, args, config_name)
+            code = _sweep(session, args, config_name)
     sys.exit(code)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import warnings
 from collections import OrderedDict
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -211,24 +212,95 @@ def prepare(hydra, overrides: list[str], config_name: str = CONFIG_NAME,
     return PlannedSweep(master, jobs, launch, ids, sweep_dir, parallel)
 
 
+class Callbacks:
+    """The config's ``hydra.callbacks``, instantiated and told of the run's events in Hydra's
+    order (the ends in reverse); a callback that raises is a warning, as in Hydra, whose own
+    class for this is internal."""
+
+    def __init__(self, cfg: DictConfig):
+        from hydra.utils import instantiate
+
+        self.callbacks = [instantiate(c) for c in (OmegaConf.select(cfg, "hydra.callbacks") or {}).values()]
+
+    def _notify(self, event: str, reverse: bool = False, **kwargs) -> None:
+        for c in reversed(self.callbacks) if reverse else self.callbacks:
+            try:
+                getattr(c, event)(**kwargs)
+            except Exception as exc:  # noqa: BLE001 - Hydra's rule: a broken callback never stops a run
+                warnings.warn(f"Callback {type(c).__name__}.{event} raised {type(exc).__name__}: {exc}", stacklevel=2)
+
+    def on_run_start(self, config, **kwargs):
+        self._notify("on_run_start", config=config, **kwargs)
+
+    def on_run_end(self, config, **kwargs):
+        self._notify("on_run_end", reverse=True, config=config, **kwargs)
+
+    def on_multirun_start(self, config, **kwargs):
+        self._notify("on_multirun_start", config=config, **kwargs)
+
+    def on_multirun_end(self, config, **kwargs):
+        self._notify("on_multirun_end", reverse=True, config=config, **kwargs)
+
+    def on_job_start(self, config, *, task_function, **kwargs):
+        self._notify("on_job_start", config=config, task_function=task_function, **kwargs)
+
+    def on_job_end(self, config, job_return, **kwargs):
+        self._notify("on_job_end", reverse=True, config=config, job_return=job_return, **kwargs)
+
+
+class Session:
+    """Hydra on bench's config dir through its public API: the ConfigLoader that
+    ``hydra.initialize_config_dir`` sets up, and the verbs bench needs (compose, the run
+    mode, one run). ``search``: overrides every composition gets (``hydra.searchpath``)."""
+
+    def __init__(self, config_loader, search: list[str]):
+        self.config_loader, self.search = config_loader, search
+
+    def compose_config(self, config_name: str, overrides: list[str], run_mode, with_log_configuration: bool = False,
+                       validate_sweep_overrides: bool = True) -> DictConfig:
+        from hydra.core.utils import configure_log
+
+        cfg = self.config_loader.load_configuration(config_name=config_name, overrides=self.search + list(overrides),
+                                                   run_mode=run_mode, validate_sweep_overrides=validate_sweep_overrides)
+        if with_log_configuration:
+            configure_log(cfg.hydra.hydra_logging, cfg.hydra.verbose)
+        return cfg
+
+    def get_mode(self, config_name: str, overrides: list[str]):
+        """``hydra.mode`` of the composed config (None if it does not compose: the sweep says why)."""
+        from hydra.types import RunMode
+
+        try:
+            cfg = self.compose_config(config_name, overrides, RunMode.MULTIRUN, validate_sweep_overrides=False)
+            return cfg.hydra.mode
+        except Exception:  # noqa: BLE001 - reported by the composition that follows
+            return None
+
+    def run(self, config_name: str, task_function, overrides: list[str]):
+        """One job in ``hydra.run.dir`` (Hydra's run mode), its callbacks told; re-raises what it raised."""
+        from hydra.core.utils import run_job
+        from hydra.types import HydraContext, RunMode
+
+        cfg = self.compose_config(config_name, overrides, RunMode.RUN, with_log_configuration=True)
+        with open_dict(cfg):
+            cfg.hydra.mode = RunMode.RUN
+        callbacks = Callbacks(cfg)
+        callbacks.on_run_start(config=cfg, config_name=config_name)
+        ret = run_job(hydra_context=HydraContext(config_loader=self.config_loader, callbacks=callbacks),
+                      task_function=task_function, config=cfg, job_dir_key="hydra.run.dir", job_subdir_key=None)
+        callbacks.on_run_end(config=cfg, config_name=config_name, job_return=ret)
+        _ = ret.return_value        # a failed job raises here
+        return ret
+
+
 @contextmanager
 def hydra_session(config_dir: Path | str = CONF_DIR, extra_dir: str | None = None):
-    """A Hydra instance on ``config_dir`` (GlobalHydra is cleared on exit)."""
-    from hydra import version
-    from hydra._internal.hydra import Hydra
-    from hydra._internal.utils import create_config_search_path
+    """A :class:`Session` on ``config_dir`` (``hydra.initialize_config_dir``; Hydra's global
+    state is restored on exit); ``extra_dir`` (``--config-dir``) is searched too."""
+    from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
-    version.setbase("1.3")
-    search_path = create_config_search_path(f"file://{Path(config_dir).resolve()}")
-    if extra_dir is not None:
-        from hydra.core.config_search_path import SearchPathQuery
-
-        search_path.prepend(provider="command-line", path=f"file://{os.path.abspath(extra_dir)}",
-                            anchor=SearchPathQuery(provider="schema"))
+    search = [f"hydra.searchpath=[{_quote('file://' + os.path.abspath(extra_dir))}]"] if extra_dir else []
     GlobalHydra.instance().clear()
-    hydra = Hydra.create_main_hydra2(task_name="bench", config_search_path=search_path)
-    try:
-        yield hydra
-    finally:
-        GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(Path(config_dir).resolve()), job_name="bench", version_base="1.3"):
+        yield Session(GlobalHydra.instance().config_loader(), search)

@@ -293,3 +293,16 @@ def test_fanout_reaches_every_observer_on_end():
     with pytest.raises(OSError):
         fan.on_end(None, None)
     assert seen == [("a", "start"), ("b", "start"), ("a", "step"), ("b", "step"), ("a", "end"), ("b", "end")]
+
+
+def test_hydras_own_commands_go_to_hydra_and_run_nothing(tmp_path, capsys, monkeypatch):
+    """--cfg prints the composed job config through hydra.main; no sweep folder is made."""
+    import sys
+
+    monkeypatch.setattr(sys, "argv", ["bench"])
+    monkeypatch.chdir(tmp_path)
+    app.main(["--cfg", "job", "solver=sqp", "mpc.n_points=5", f"hydra.sweep.dir={tmp_path / 'sweep'}"])
+    out = capsys.readouterr().out
+    assert "n_points: 5" in out and "name: sqp" in out
+    assert not (tmp_path / "sweep").exists() and not (tmp_path / "results").exists()
+    assert run_main(["--bogus"]) == 2          # not a Hydra flag: argparse's one-line usage error
