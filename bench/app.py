@@ -73,13 +73,13 @@ def _fail(message: str) -> None:
 # --------------------------------------------------------------------------- main
 
 
-def _sweep(hydra, args, config_name: str) -> int:
+def _sweep(session, args, config_name: str) -> int:
     from hydra.core.plugins import Plugins
     from hydra.core.utils import JobStatus
     from hydra.types import HydraContext
 
     try:
-        sw = prepare(hydra, args.overrides, config_name, with_log_configuration=True)
+        sw = prepare(session, args.overrides, config_name, with_log_configuration=True)
     except BadConfig as exc:
         _fail(str(exc))
     master, jobs, launch, ids, sweep_dir = sw.master, sw.jobs, sw.launch, sw.run_ids, sw.sweep_dir
@@ -101,7 +101,7 @@ def _sweep(hydra, args, config_name: str) -> int:
     callbacks = Callbacks(master)
     try:
         launcher = Plugins.instance().instantiate_launcher(
-            hydra_context=HydraContext(config_loader=hydra.config_loader, callbacks=callbacks),
+            hydra_context=HydraContext(config_loader=session.config_loader, callbacks=callbacks),
             task_function=job, config=master)
     except Exception as exc:  # noqa: BLE001 - e.g. no Slurm here: one line, before any folder
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
@@ -160,12 +160,12 @@ def _raised(job_return) -> BaseException:
     return RuntimeError("job failed")
 
 
-def _single(hydra, args, config_name: str) -> int:
+def _single(session, args, config_name: str) -> int:
     """hydra.mode=RUN: one job in hydra.run.dir, validated first."""
     from hydra.types import RunMode
 
     try:
-        cfg = hydra.compose_config(config_name=config_name, overrides=args.overrides, run_mode=RunMode.RUN)
+        cfg = session.compose_config(config_name=config_name, overrides=args.overrides, run_mode=RunMode.RUN)
         with open_dict(cfg):
             del cfg["hydra"]
         translate(OmegaConf.to_container(cfg, resolve=True))
@@ -173,7 +173,7 @@ def _single(hydra, args, config_name: str) -> int:
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
         _fail(one_line(exc))
-    hydra.run(config_name=config_name, task_function=job, overrides=args.overrides)
+    session.run(config_name=config_name, task_function=job, overrides=args.overrides)
     return 0
 
 

@@ -100,8 +100,8 @@ def check_bad_inputs(tmp: Path, tally: Tally, rows=CLI_INPUTS) -> None:
 def _jobs(overrides: list[str], sweep_dir: Path) -> list[str]:
     from bench import plan
 
-    with plan.hydra_session() as hydra:
-        return [j.name for j in plan.prepare(hydra, [*overrides, f"hydra.sweep.dir={sweep_dir}"]).jobs]
+    with plan.hydra_session() as session:
+        return [j.name for j in plan.prepare(session, [*overrides, f"hydra.sweep.dir={sweep_dir}"]).jobs]
 
 
 def _sweep(overrides: list[str], sweep_dir: Path, tally: Tally, log: Path) -> None:

@@ -140,7 +140,7 @@ def _env_overrides(n_jobs: int, parallel: bool) -> list[str]:
     return [f"++hydra.job.env_set.{ENV_N_JOBS}={n_jobs}", f"++hydra.job.env_set.{ENV_PARALLEL}={int(parallel)}"]
 
 
-def _validate(hydra, master: DictConfig, jobs: list[Job], launch: list[list[str]]) -> list[str]:
+def _validate(session: Session, master: DictConfig, jobs: list[Job], launch: list[list[str]]) -> list[str]:
     """Compose (with the overrides it will be launched with), resolve and translate
     every job; BadConfig on the first bad one. Returns the run_id of each job."""
     from hydra.core.hydra_config import HydraConfig
@@ -149,7 +149,7 @@ def _validate(hydra, master: DictConfig, jobs: list[Job], launch: list[list[str]
     for i, j in enumerate(jobs):
         where = f"job {i + 1}/{len(jobs)} ({_label(j.overrides) or 'defaults'})" if len(jobs) > 1 else ""
         try:
-            jc = hydra.config_loader.load_sweep_config(master, launch[i])
+            jc = session.config_loader.load_sweep_config(master, launch[i])
             HydraConfig.instance().set_config(jc)
             with open_dict(jc):
                 del jc["hydra"]
@@ -177,7 +177,7 @@ class PlannedSweep:
     parallel: bool                     # a launcher other than the basic one
 
 
-def prepare(hydra, overrides: list[str], config_name: str = CONFIG_NAME,
+def prepare(session: Session, overrides: list[str], config_name: str = CONFIG_NAME,
             with_log_configuration: bool = False) -> PlannedSweep:
     """Compose, plan and validate the sweep of ``overrides`` (BadConfig if anything is wrong).
     Nothing is written."""
@@ -185,12 +185,12 @@ def prepare(hydra, overrides: list[str], config_name: str = CONFIG_NAME,
     from hydra.types import RunMode
 
     try:
-        master = hydra.compose_config(config_name=config_name, overrides=list(overrides),
+        master = session.compose_config(config_name=config_name, overrides=list(overrides),
                                       run_mode=RunMode.MULTIRUN, with_log_configuration=with_log_configuration)
         sweeper_target = str(master.hydra.sweeper.get("_target_", ""))
         if not sweeper_target.endswith("BasicSweeper"):
             raise BadConfig(f"hydra/sweeper={sweeper_target}: bench plans sweeps itself; use the basic sweeper")
-        parser = OverridesParser.create(config_loader=hydra.config_loader)
+        parser = OverridesParser.create(config_loader=session.config_loader)
         jobs = plan(master, parser)
         sweep_dir = Path(str(master.hydra.sweep.dir)).expanduser().resolve()
         launcher_target = str(master.hydra.launcher.get("_target_", ""))
@@ -199,7 +199,7 @@ def prepare(hydra, overrides: list[str], config_name: str = CONFIG_NAME,
             master.hydra.overrides.hydra = (list(master.hydra.overrides.hydra)
                                             + _env_overrides(len(jobs), parallel))
         launch = [_launch_overrides(j, sweep_dir) for j in jobs]
-        ids = _validate(hydra, master, jobs, launch)
+        ids = _validate(session, master, jobs, launch)
     except BadConfig:
         raise
     except Exception as exc:  # noqa: BLE001 - composition errors: one line

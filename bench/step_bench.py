@@ -10,8 +10,8 @@ in the closed loop, records every solver call (parameters and warm guess),
 and replays the same OCPs through
 
 - **floor**: our QP back end alone on the very QPs of our RTI (the same
-  linearisation): the batched equality step, and DAQP where an inequality
-  binds, by wall time; and DAQP alone on every block, by its own clocks
+  linearisation): the batched equality step, and DAQP where its point fails
+  the gate, by wall time; and DAQP alone on every block, by its own clocks
   (setup + solve, no Python in between), summed over craft;
 - **sqpmethod+qrqp**: what a CasADi user writes first, one ``nlpsol("sqpmethod",
   qpsol="qrqp")`` per craft on the SX block, warm-started from our guess,
