@@ -167,7 +167,7 @@ def qp_variants(su, calls: list, replay: int, craft: int) -> dict:
     from hoverform.spatial import N_XI
 
     rti = _rti(su)
-    data = list(_qps(rti, calls, replay))
+    data = [(q, rti.qp.dense_J(J), bl, bu) for q, J, bl, bu in _qps(rti, calls, replay)]
     H, sense, k = rti.qp.H, rti.qp.sense, min(craft, rti.n)
     rows = {}
 

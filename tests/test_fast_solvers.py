@@ -90,28 +90,28 @@ def _daqp_qps(equality_step: bool, n_craft=3):
     s = make(SolverConfig(name="rti_daqp", options={"equality_step": equality_step, "codegen": False}))
     s.build(ocp.nlp)
     q, J, bl, bu, _ = s.qp_at(x0.reshape(s.n, -1), np.asarray(p, float).reshape(s.n, -1))
-    return s, q, np.ascontiguousarray(J), s.qp.clip(bl), s.qp.clip(bu)
+    return s, q, np.array(J), s.qp.clip(bl), s.qp.clip(bu)
 
 
 def test_the_equality_step_is_daqps_solution_where_no_inequality_binds():
     """Where the minimiser under the equalities alone meets every bound and inequality, it is the
     QP's solution: DAQP's, to its tolerance. Where a bound binds, that block goes to DAQP."""
     s, q, J, bl, bu = _daqp_qps(True)
-    nz = s.nz
-    assert s.qp.fix_cols.tolist() == list(range(osp.N_XI))      # the initial state: eliminated, not solved for
+    nz, Jd = s.nz, s.qp.dense_J(J)
+    assert s.qp.step.fix_cols.tolist() == list(range(osp.N_XI))      # the initial state: eliminated, not solved for
     dz, solved = s.qp.equality_step(q, J, bl, bu)
-    ref = [s.qp.daqp.solve(s.qp.H, q[i], J[i], bu[i], bl[i], s.qp.sense)[0] for i in range(s.n)]
+    ref = [s.qp.daqp.solve(s.qp.H, q[i], Jd[i], bu[i], bl[i], s.qp.sense)[0] for i in range(s.n)]
     assert solved.all()
     np.testing.assert_allclose(dz, ref, rtol=0, atol=1e-8)
-    eq = s.qp.eq
-    np.testing.assert_allclose(np.einsum("nij,nj->ni", J[:, eq], dz), bl[:, nz + eq], rtol=0, atol=1e-8)
+    eq = s.qp.sense[nz:] == 5
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", Jd[:, eq], dz), bl[:, nz:][:, eq], rtol=0, atol=1e-8)
     # block 1's first thrust capped below its free optimum: that bound binds there only
     tau1 = osp.N_XI
     bu[1, tau1] = dz[1, tau1] - 0.05
     dz2, solved2 = s.qp.equality_step(q, J, bl, bu)
     assert solved2.tolist() == [True, False, True]
     res = s.qp.solve(q, J, bl, bu)
-    ref1 = s.qp.daqp.solve(s.qp.H, q[1], J[1], bu[1], bl[1], s.qp.sense)[0]
+    ref1 = s.qp.daqp.solve(s.qp.H, q[1], Jd[1], bu[1], bl[1], s.qp.sense)[0]
     assert res.ok and res.dz[1, tau1] == pytest.approx(bu[1, tau1], abs=1e-9)
     np.testing.assert_allclose(res.dz[1], ref1, rtol=0, atol=1e-12)
     np.testing.assert_allclose(res.dz[[0, 2]], dz[[0, 2]], rtol=0, atol=0)
@@ -230,12 +230,14 @@ def test_codegen_falls_back_without_a_compiler(monkeypatch):
     x = ca.SX.sym("x")
     f = ca.Function("cg_none", [x], [2 * x])
     with pytest.warns(RuntimeWarning, match="no C compiler"):
-        assert codegen.compiled(f) is f
-    assert codegen.cfunction(f) is None
+        assert codegen.cfunction(f) is None
+    assert isinstance(codegen.function(f), codegen.VMFunction)
+    assert codegen.function(f)(3.0)[0] == pytest.approx(6.0)
     ocp, p, x0 = _problem(1, 4)
     s = make(SolverConfig(name="rti_daqp"))
     s.build(ocp.nlp)                                         # still works, on CasADi's VM
-    assert s.clin is None and s.solve(p, x0).success
+    assert isinstance(s.lin, codegen.VMFunction) and isinstance(s.qp.step.pieces[0], codegen.VMFunction)
+    assert s.solve(p, x0).success
 
 
 class _InfeasibleOnce:
@@ -270,15 +272,35 @@ def test_a_failed_rti_qp_is_solved_as_the_full_nlp_before_braking(monkeypatch):
     assert (per.solver_result == "rescued").sum() == 4 and per.solver_ok.all()
 
 
-@pytest.mark.parametrize("rows, cols", [([5, 6, 7], [2, 3]), ([5, 7], [2, 3]), ([1, 2], [0, 4]), ([3], []),
-                                        ([0, 1, 2, 3], [1, 2, 3, 4])])
-def test_the_equality_steps_sub_matrix_index_is_fancy_indexing(rows, cols):
-    """Daqp's J_eq,f index: the same values as fancy indexing, and a view (no copy) where both are runs."""
-    from hoverform.solvers.qp import _sub
+def test_the_block_inverse_is_the_inverse_and_as_sparse_as_its_blocks():
+    from hoverform.solvers.qp import _block_inverse
 
-    J = np.arange(3 * 8 * 5, dtype=float).reshape(3, 8, 5)
-    rows, cols = np.array(rows, int), np.array(cols, int)
-    sub = J[_sub(rows, cols)]
-    np.testing.assert_array_equal(sub, J[:, rows][:, :, cols])
-    runs = len(cols) > 0 and np.all(np.diff(rows) == 1) and np.all(np.diff(cols) == 1)
-    assert np.shares_memory(sub, J) == bool(runs)
+    rng = np.random.default_rng(3)
+    H = np.diag(rng.uniform(1e-8, 10, 9))
+    for block in ([0, 4, 7], [2, 3]):               # two coupled groups, the rest diagonal
+        B = rng.normal(size=(len(block), len(block)))
+        H[np.ix_(block, block)] = B @ B.T + np.eye(len(block))
+    W = _block_inverse(H)
+    np.testing.assert_allclose(W.full() @ H, np.eye(9), rtol=0, atol=1e-9)
+    assert W.nnz() == 9 + 4 + 4
+    H[2, 2] = -1.0
+    with pytest.raises(np.linalg.LinAlgError):
+        _block_inverse(H)
+
+
+def test_the_equality_step_in_pieces_on_threads_is_the_same_step(monkeypatch):
+    """Blocks split into padded pieces (one compiled map each, on threads): the same dz and
+    violations as one piece, block by block."""
+    from hoverform import threads
+    from hoverform.solvers.qp import EqualityStep
+
+    s, q, J, bl, bu = _daqp_qps(True, n_craft=10)
+    one = EqualityStep(s.qp.H, s.J_sp, s.qp.sense[s.nz:] == 5, 10, compile=False)
+    monkeypatch.setattr(threads, "THREADS", 2)
+    monkeypatch.setattr(EqualityStep, "BAND", 2)
+    split = EqualityStep(s.qp.H, s.J_sp, s.qp.sense[s.nz:] == 5, 10, compile=False)
+    assert (split.m, len(split.pieces)) == (3, 4)       # the last piece: 1 block and 2 of padding
+    (dz1, v1), (dz2, v2) = one(q, J, bl, bu), split(q, J, bl, bu)
+    assert dz2.shape == (10, s.nz)
+    np.testing.assert_array_equal(dz1, dz2)
+    np.testing.assert_array_equal(v1, v2)

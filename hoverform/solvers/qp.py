@@ -6,10 +6,10 @@ NLP, or the whole NLP as one):
     min_dz  1/2 dz' H dz + q' dz   s.t.   bl <= [dz; J dz] <= bu,
 
 the box on dz first, then the linearised constraints (rows ``eq`` are
-equalities). A back end says whether it wants ``J`` dense per block
-(``dense``: an (n, ng, nz) array) or as each block's nonzeros in CasADi's
-order ((n, nnz)), and whether it solves block by block (``per_block``) or
-wants the whole NLP as one sparse QP (assembled from the blocks' linearisations
+equalities; ``J`` as each block's nonzeros in CasADi's order, (n, nnz)). A
+back end says whether it solves each block's QP as dense matrices (``dense``),
+and whether it solves block by block (``per_block``) or wants the whole NLP as
+one sparse QP (assembled from the blocks' linearisations
 where the NLP has blocks: one small compiled function mapped, not the whole
 NLP's). It keeps its own warm start, and reads
 its own keys of the iteration's options (hoverform.solvers.rti.RtiOptions).
@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from .. import threads
+from .. import codegen, threads
 from ..errors import ConfigError
 
 #: options of the CasADi conic plug-ins (quiet, and a failed QP reported, not raised)
@@ -42,17 +42,6 @@ QP_OPTIONS = {
 #: statuses of a QP stopped at its iteration limit, by back end
 LIMIT_STATUSES = ("maximum iterations reached", "max_iter_reached", "MAX_ITER", "iteration limit")
 QP_TOL = 1e-5   # max violation of the linearised constraints for a conic QP to count as solved
-
-
-def _sub(rows: np.ndarray, cols: np.ndarray) -> tuple:
-    """The index of J[:, rows][:, :, cols] for a stack J (n, ., .): slices where both are runs
-    of consecutive indices (a view, whose rows BLAS reads in place), else a grid (a copy)."""
-    def run(i):
-        return len(i) > 0 and bool(np.all(np.diff(i) == 1))
-
-    if run(rows) and run(cols):
-        return np.s_[:, rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
-    return np.s_[:, rows[:, None], cols[None, :]]
 
 
 def check_conic(name: str, plugin) -> str:
@@ -86,7 +75,7 @@ class QpBackend(ABC):
     """One QP solver behind the real-time iteration."""
 
     name = ""
-    dense = True         # J per block as a dense array (else its nonzeros)
+    dense = True         # each block's QP as dense matrices (a block of at most rti.MAX_DENSE variables)
     per_block = True     # False: the whole NLP as one sparse QP
     inf = 1e20           # what stands for an infinite bound
 
@@ -99,11 +88,127 @@ class QpBackend(ABC):
 
     @abstractmethod
     def solve(self, q: np.ndarray, J: np.ndarray, bl: np.ndarray, bu: np.ndarray) -> QpResult:
-        """Solve the step's n QPs (q (n, nz), bl and bu (n, nz + ng), J as ``dense`` says)."""
+        """Solve the step's n QPs (q (n, nz), J's nonzeros (n, nnz), bl and bu (n, nz + ng))."""
 
     def clip(self, b: np.ndarray) -> np.ndarray:
         """Bounds within +-inf, this back end's stand-in for infinity (np.clip, without its wrapper's cost)."""
         return np.minimum(np.maximum(b, -self.inf), self.inf)
+
+
+class EqualityStep:
+    """Every block's QP under its equalities alone, by one compiled function mapped over the
+    blocks (on the library's threads when there are many): per block (dz, viol), the minimiser
+    and its largest violation of any bound, inequality or equality.
+
+    Equalities on one variable each (the initial state: dz_c = b / J_rc) fix it; on the free
+    variables f the QP left, min 1/2 dz_f' H_ff dz_f + g' dz_f s.t. A dz_f = b' (A = J_eq,f;
+    g = q_f + H_fF dz_F, b' = b - J_eq,F dz_F), is solved in the range space: with
+    W = H_ff^-1 (inverted by its diagonal blocks, as sparse as H),
+    (A W A') lam = b' + A W g and dz_f = W (A' lam - g), A W A' by an LDL' factorisation.
+    The function reads only J's structural nonzeros, and H by W and H_fF as inputs, so one
+    compiled library serves every weighting of one problem structure. Its length grows as the
+    cube of the equalities (N = 7 collocation points: 20 000 instructions, N = 11: 75 000):
+    beyond MAX_INSTRUCTIONS it would take longer than DAQP on the block, and :meth:`make` gives None."""
+
+    BAND = 64                   # blocks of a piece at least, for the pieces to go on threads
+    MAX_INSTRUCTIONS = 45_000   # N = 9 (42 000): ~40 us a block, about DAQP's time on it
+
+    @classmethod
+    def make(cls, H: np.ndarray, J: ca.Sparsity, eq: np.ndarray, n: int, compile: bool = True):
+        """The step, or None where H_ff is not positive definite or the step is too long to pay."""
+        try:
+            return cls(H, J, eq, n, compile)
+        except (np.linalg.LinAlgError, _TooLong):
+            return None
+
+    def __init__(self, H: np.ndarray, J: ca.Sparsity, eq: np.ndarray, n: int, compile: bool = True):
+        nz, ng = J.size2(), J.size1()
+        rows = np.asarray(J.row())
+        per_row = np.bincount(rows, minlength=ng)
+        cols = np.repeat(np.arange(nz), np.diff(np.asarray(J.colind())))
+        eq_rows = np.flatnonzero(eq)
+        fix = [r for r in eq_rows if per_row[r] == 1]
+        col_of = dict(zip(rows.tolist(), cols.tolist()))
+        fix_cols = [col_of[r] for r in fix]
+        if len(set(fix_cols)) < len(fix):       # two rows on one variable: no elimination
+            fix, fix_cols = [], []
+        self.fix_rows, self.fix_cols = np.array(fix, int), np.array(fix_cols, int)
+        self.rest = np.setdiff1d(eq_rows, self.fix_rows)
+        self.free = np.setdiff1d(np.arange(nz), self.fix_cols)
+        self.W = _block_inverse(H[np.ix_(self.free, self.free)])      # LinAlgError: H_ff not positive definite
+        self.H_fF = H[np.ix_(self.free, self.fix_cols)]
+        fn = self._function(J, eq)
+        if fn.n_instructions() > self.MAX_INSTRUCTIONS:
+            raise _TooLong(fn.n_instructions())
+        k = 2 * threads.THREADS if threads.THREADS > 1 and n >= 2 * threads.THREADS * self.BAND else 1
+        self.m = -(-n // k)                      # blocks a piece; the last piece padded
+        k = -(-n // self.m)
+        mapped = fn.map(f"{fn.name()}_{self.m}", "serial", self.m, [4, 5], [])    # W, H_fF: one for all
+        first = codegen.function(mapped, compile, opt="-O1")      # ~20 000 instructions: -O2 takes longer for ~5 %
+        self.pieces = [first] + [first.copy() for _ in range(k - 1)]
+        self.consts = (np.array(self.W.nonzeros()), self.H_fF.T.ravel())   # column-major
+
+    def _function(self, J_sp: ca.Sparsity, eq: np.ndarray) -> ca.Function:
+        nz, ng = J_sp.size2(), J_sp.size1()
+        q, Jnz = ca.SX.sym("q", nz), ca.SX.sym("J", J_sp.nnz())
+        bl, bu = ca.SX.sym("bl", nz + ng), ca.SX.sym("bu", nz + ng)
+        W, H_fF = ca.SX.sym("W", self.W.sparsity()), ca.SX.sym("H_fF", len(self.free), len(self.fix_cols))
+        J = ca.SX(J_sp, Jnz)
+        free, fixc, rest = self.free.tolist(), self.fix_cols.tolist(), self.rest.tolist()
+        dF = ca.vertcat(*[bl[nz + r] / J[int(r), c] for r, c in zip(self.fix_rows, fixc)])
+        b = bl[[nz + r for r in rest]]
+        g = q[free]
+        if fixc:
+            b, g = b - ca.mtimes(J[rest, fixc], dF), g + ca.mtimes(H_fF, dF)
+        A = J[rest, free]
+        AW = ca.mtimes(A, W)
+        D, LT, perm = ca.ldl(ca.mtimes(AW, A.T))
+        lam = ca.ldl_solve(b + ca.mtimes(AW, g), D, LT, perm)
+        dz = ca.SX.zeros(nz)
+        dz[free] = ca.mtimes(W, ca.mtimes(A.T, lam) - g)
+        if fixc:
+            dz[fixc] = dF
+        Jdz = ca.mtimes(J, dz)
+        eq_r, in_r = np.flatnonzero(eq).tolist(), np.flatnonzero(~eq).tolist()
+        viol = ca.vertcat(bl[:nz] - dz, dz - bu[:nz], bl[[nz + i for i in in_r]] - Jdz[in_r],
+                          Jdz[in_r] - bu[[nz + i for i in in_r]], ca.fabs(Jdz[eq_r] - bl[[nz + i for i in eq_r]]))
+        return ca.Function("rti_eq_step", [q, Jnz, bl, bu, W, H_fF], [dz, ca.mmax(viol)])
+
+    def __call__(self, q, J, bl, bu) -> tuple[np.ndarray, np.ndarray]:
+        """(dz (n, nz), viol (n,)) for the blocks' QPs (q (n, nz), J's nonzeros (n, nnz), bl, bu clipped)."""
+        if len(self.pieces) == 1:
+            return self._piece(0, q, J, bl, bu)
+        out = threads.each(lambda k: self._piece(k, q, J, bl, bu), len(self.pieces))
+        return np.concatenate([dz for dz, _ in out]), np.concatenate([v for _, v in out])
+
+    def _piece(self, k: int, *data) -> tuple[np.ndarray, np.ndarray]:
+        """Piece k's blocks; the last piece padded with its last block repeated (results dropped)."""
+        m = self.m
+        part = [a[k * m:(k + 1) * m] for a in data]
+        short = m - len(part[0])
+        if short:
+            part = [np.concatenate([a, np.repeat(a[-1:], short, axis=0)]) for a in part]
+        dz, viol = self.pieces[k](*part, *self.consts)
+        return dz.reshape(m, -1)[:m - short].copy(), viol[:m - short].copy()
+
+
+class _TooLong(Exception):
+    """The equality step's function is longer than EqualityStep.MAX_INSTRUCTIONS."""
+
+
+def _block_inverse(H: np.ndarray) -> ca.DM:
+    """H^-1 of a symmetric positive definite H, block by block of its coupled variables (as
+    sparse as H's blocks are); LinAlgError where a block is not positive definite."""
+    from scipy.sparse.csgraph import connected_components
+
+    _, label = connected_components(sp.csr_matrix(H != 0), directed=False)
+    W = np.zeros_like(H)
+    for c in np.unique(label):
+        i = np.flatnonzero(label == c)
+        Linv = np.linalg.inv(np.linalg.cholesky(H[np.ix_(i, i)]))
+        W[np.ix_(i, i)] = Linv.T @ Linv
+    r, c = np.nonzero(label[:, None] == label[None, :])
+    return ca.DM.triplet(r.tolist(), c.tolist(), W[r, c].tolist(), *H.shape)
 
 
 class Daqp(QpBackend):
@@ -111,15 +216,13 @@ class Daqp(QpBackend):
     multipliers (``daqp``: settings for daqp.solve, e.g. primal_tol).
 
     With ``equality_step`` (the default) every block is first solved at once under its
-    equalities alone (``equality_step``: the range-space solution, batched NumPy). Where
-    that step meets its equalities, every bound and every inequality to DAQP's primal_tol
-    it is the QP's unique solution (no inequality binds: DAQP returns the same point), and
-    DAQP solves only the other blocks."""
+    equalities alone (:class:`EqualityStep`). Where that step meets its equalities, every
+    bound and every inequality to DAQP's primal_tol it is the QP's unique solution (no
+    inequality binds: DAQP returns the same point), and DAQP solves only the other blocks."""
 
     name, inf = "daqp", 1e30
     ITERATION_LIMIT = -4   # DAQP's exit flag for a QP stopped at its iteration limit
     PRIMAL_TOL = 1e-6      # DAQP's default primal_tol
-    BAND = 128             # blocks per equality step on a thread (1025 blocks on 2 threads: 1.0-2.3x, by the load)
 
     def setup(self, H, J, eq, n):
         try:
@@ -128,86 +231,44 @@ class Daqp(QpBackend):
             raise ConfigError("solver.options.qp", self.name, "its package is not installed (daqp)") from None
         self.daqp = daqp
         self.H = np.ascontiguousarray(H.full())
-        nz = self.H.shape[0]
+        nz, ng = J.size2(), J.size1()
         self.sense = np.r_[np.zeros(nz), np.where(eq, 5, 0)].astype(np.int32)
         self.lam = [None] * n
         self.settings = dict(self.options.daqp)
-        self.eq, self.ineq = np.flatnonzero(eq), np.flatnonzero(~eq)
-        # equalities on one variable each (the initial state: dz_c = b / J_rc) fix it: the
-        # equality step eliminates them and solves for the other variables under the other rows
-        per_row = np.bincount(np.asarray(J.row()), minlength=J.size1())
-        fix = [r for r in self.eq if per_row[r] == 1]
-        cols = np.repeat(np.arange(J.size2()), np.diff(np.asarray(J.colind())))
-        col_of = dict(zip(np.asarray(J.row()).tolist(), cols.tolist())) if fix else {}
-        self.fix_rows = np.array(fix, int)
-        self.fix_cols = np.array([col_of[r] for r in fix], int)
-        if len(set(self.fix_cols.tolist())) < len(fix):     # two rows on one variable: no elimination
-            self.fix_rows = self.fix_cols = np.zeros(0, int)
-        self.rest = np.setdiff1d(self.eq, self.fix_rows)
-        self.free = np.setdiff1d(np.arange(nz), self.fix_cols)
-        self.sub_free, self.sub_fixed = _sub(self.rest, self.free), _sub(self.rest, self.fix_cols)
-        # H_ff = R'R on the free variables; R^-1 once (H never changes): the change of variables y = R dz
-        try:
-            self.Rinv = np.linalg.inv(np.linalg.cholesky(self.H[np.ix_(self.free, self.free)]).T)
-        except np.linalg.LinAlgError:      # H not positive definite: DAQP alone (it will say so)
-            self.Rinv = None
-        self.H_fixed_free = self.H[np.ix_(self.fix_cols, self.free)]
         self.tol = float(self.settings.get("primal_tol", self.PRIMAL_TOL))
+        self.shape, self.at = (ng, nz), (np.asarray(J.row()), np.repeat(np.arange(nz), np.diff(np.asarray(J.colind()))))
+        # None where H is not positive definite (DAQP alone will say so) or the step would not pay
+        self.step = EqualityStep.make(self.H, J, eq, n, self.options.codegen) if self.options.equality_step else None
+
+    def dense_J(self, J: np.ndarray) -> np.ndarray:
+        """J's nonzeros (n, nnz) as dense (n, ng, nz) matrices."""
+        D = np.zeros((len(J), *self.shape))
+        D[:, self.at[0], self.at[1]] = J
+        return D
 
     def equality_step(self, q, J, bl, bu) -> tuple[np.ndarray, np.ndarray]:
         """(dz, solved): each QP's minimiser under its equalities alone (n, nz), and whether it
         meets its equalities, every bound and every inequality to primal_tol (then it is the
-        QP's solution).
-
-        The fixed variables first (dz_F = b_F / J_F); then, on the free ones, with y = R dz_f,
-        M = J_eq,f R^-1 and v = R^-T (q_f + H_fF dz_F), the QP under J_eq,f dz_f = b - J_eq,F dz_F
-        is min 1/2 |y|^2 + v'y s.t. M y = b', solved by (M M') lam = b' + M v, y = M' lam - v."""
-        n, nz = q.shape
-        free, fix = self.free, self.fix_cols
-        dF = bl[:, nz + self.fix_rows] / J[:, self.fix_rows, fix]
-        b = bl[:, nz + self.rest] - (J[self.sub_fixed] @ dF[..., None])[..., 0]
-        M = J[self.sub_free] @ self.Rinv        # J_eq,f a view: no copy (fancy indexing's is 4x slower)
-        v = (q[:, free] + dF @ self.H_fixed_free) @ self.Rinv
-        Mt = np.swapaxes(M, 1, 2)
-        try:
-            lam = np.linalg.solve(M @ Mt, (b + (M @ v[..., None])[..., 0])[..., None])
-        except np.linalg.LinAlgError:      # a singular block: DAQP sorts them all out
-            return np.full_like(q, np.nan), np.zeros(n, bool)
-        dz = np.empty_like(q)
-        dz[:, free], dz[:, fix] = ((Mt @ lam)[..., 0] - v) @ self.Rinv.T, dF
-        Jdz = (J @ dz[..., None])[..., 0]
-        eq, ineq = nz + self.eq, nz + self.ineq
-        # M M' squares M's condition: the equalities hold to ~1e-9 here (DAQP's: ~1e-14), and a
-        # block whose residual passes primal_tol goes to DAQP like one whose inequality binds
-        viol = np.maximum.reduce([np.max(np.maximum(bl[:, :nz] - dz, dz - bu[:, :nz]), axis=1),
-                                  np.max(np.maximum(bl[:, ineq] - Jdz[:, self.ineq], Jdz[:, self.ineq] - bu[:, ineq]),
-                                         axis=1, initial=-np.inf),
-                                  np.max(np.abs(Jdz[:, self.eq] - bl[:, eq]), axis=1)])
+        QP's solution). The LDL' of A W A' squares A's conditioning: the equalities hold to
+        ~1e-9 here (DAQP's: ~1e-14), and a block whose residual passes primal_tol goes to DAQP
+        like one whose inequality binds."""
+        dz, viol = self.step(q, J, bl, bu)
         return dz, np.isfinite(viol) & (viol <= self.tol) & np.isfinite(dz).all(axis=1)
-
-    def _equality_steps(self, q, J, bl, bu):
-        """``equality_step`` in BANDs of blocks on the library's threads (one call when few)."""
-        n = len(q)
-        if n < 2 * self.BAND or threads.THREADS == 1:
-            return self.equality_step(q, J, bl, bu)
-        edges = np.linspace(0, n, -(-n // self.BAND) + 1).astype(int)
-        parts = threads.each(lambda k: self.equality_step(*(a[edges[k]:edges[k + 1]] for a in (q, J, bl, bu))),
-                             len(edges) - 1)
-        return np.concatenate([dz for dz, _ in parts]), np.concatenate([ok for _, ok in parts])
 
     def solve(self, q, J, bl, bu):
         bl, bu = self.clip(bl), self.clip(bu)
-        if self.options.equality_step and self.Rinv is not None:
-            dz, solved = self._equality_steps(q, J, bl, bu)
+        if self.step is not None:
+            dz, solved = self.equality_step(q, J, bl, bu)
         else:
             dz, solved = np.empty_like(q), np.zeros(len(q), bool)
         flags, iters, clock = [], int(solved.any()), 0.0
         for i in np.flatnonzero(solved):
             self.lam[i] = None          # no inequality active: DAQP, if needed next, starts from its equalities
-        for i in np.flatnonzero(~solved):
+        rest = np.flatnonzero(~solved)
+        Jd = self.dense_J(J[rest]) if len(rest) else None
+        for j, i in enumerate(rest):
             kw = {"dual_start": self.lam[i]} if self.lam[i] is not None else {}
-            x, _, flag, info = self.daqp.solve(self.H, q[i], np.ascontiguousarray(J[i]), bu[i], bl[i],
-                                               self.sense, **kw, **self.settings)
+            x, _, flag, info = self.daqp.solve(self.H, q[i], Jd[j], bu[i], bl[i], self.sense, **kw, **self.settings)
             flags.append(flag)
             iters = max(iters, int(info.get("iterations", 0)))
             clock += info.get("setup_time", 0.0) + info.get("solve_time", 0.0)

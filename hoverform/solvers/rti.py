@@ -99,15 +99,12 @@ class RealTimeIteration(Solver):
         self.n, self.nz, self.np_, self.ng = n, z.numel(), p.numel(), g.numel()
         J = ca.jacobian(g, z)
         self.J_sp = J.sparsity()
-        # dense: J' in CasADi's column-major order is J row-major, each block's (ng, nz) C-contiguous
-        lin = ca.Function("rti_lin", [z, p], [g, ca.densify(J).T if self.qp.dense else J, ca.gradient(f, z), f])
+        lin = ca.Function("rti_lin", [z, p], [g, J, ca.gradient(f, z), f])
         H = ca.Function("H", [z, p], [ca.hessian(f, z)[0]])(np.zeros(self.nz), np.zeros(self.np_))
         H = H + REGULARISATION * ca.DM.eye(self.nz)
         self.H = H.full() if self.nz <= MAX_DENSE else None      # for the plan's cost
         self.H_sparse = None if self.H is not None else H
-        lin_n = lin.map(n) if n > 1 else lin
-        self.clin = codegen.cfunction(lin_n) if o.codegen else None
-        self.lin = lin_n
+        self.lin = codegen.function(lin.map(n) if n > 1 else lin, o.codegen)
         eq = np.asarray(lbg) == np.asarray(ubg)
         if self.assemble:       # [dz of every block; J dz of every block], H and J block-diagonal
             self.lo, self.hi = np.r_[np.tile(lbz, n), np.tile(lbg, n)], np.r_[np.tile(ubz, n), np.tile(ubg, n)]
@@ -118,14 +115,10 @@ class RealTimeIteration(Solver):
         self.started = False
 
     def linearise(self, X: np.ndarray, P: np.ndarray):
-        """Per block: g (n, ng), J (n, ng, nz) dense or (n, nnz) nonzeros, grad (n, nz), f (n,)."""
-        n, nz, ng = self.n, self.nz, self.ng
-        if self.clin is not None:
-            g, J, grad, f = self.clin(X, P)     # C-order (n, nz) = CasADi's column-major (nz, n)
-        else:
-            g, J, grad, f = (np.asarray(o.nonzeros()) for o in self.lin(X.T, P.T))
-        J = J.reshape(n, ng, nz) if self.qp.dense else J.reshape(n, -1)
-        return g.reshape(n, ng), J, grad.reshape(n, nz), np.asarray(f).reshape(n)
+        """Per block: g (n, ng), J's nonzeros (n, nnz) in CasADi's order, grad (n, nz), f (n,)."""
+        n = self.n
+        g, J, grad, f = self.lin(X, P)     # C-order (n, nz) = CasADi's column-major (nz, n)
+        return g.reshape(n, -1), J.reshape(n, -1), grad.reshape(n, -1), f.reshape(n)
 
     def qp_at(self, X: np.ndarray, P: np.ndarray):
         """The blocks' QPs at the guess X (n, nz) and parameters P (n, np): (q, J, bl, bu) in
