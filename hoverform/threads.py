@@ -5,6 +5,8 @@ split into long enough pieces runs side by side. BLAS is held to one thread of
 its own meanwhile: its threads and ours would fight over the same cores
 (measured: the QPs' batched equality step of 1025 blocks, 73-82 ms on one of our
 threads with BLAS on one, 85-107 ms with BLAS on two; 32-46 ms on two of ours).
+Compiled code called through ctypes lets go of the GIL too. The threads are made
+once and kept: a new pool for every call cost 1.3 ms (0.3 ms kept).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 THREADS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
 _blas = None     # threadpoolctl's controller of the loaded BLAS, made on first use (it scans the libraries)
+_pool = None     # ((pid, threads), executor): made on first use and kept (a new one costs ~1 ms), again after a fork
 
 
 def each(fn, n: int) -> list:
@@ -26,5 +29,13 @@ def each(fn, n: int) -> list:
         from threadpoolctl import ThreadpoolController
 
         _blas = ThreadpoolController()
-    with _blas.limit(limits=1, user_api="blas"), ThreadPoolExecutor(min(THREADS, n)) as pool:
-        return list(pool.map(fn, range(n)))
+    with _blas.limit(limits=1, user_api="blas"):
+        return list(_executor().map(fn, range(n)))
+
+
+def _executor() -> ThreadPoolExecutor:
+    global _pool
+    key = (os.getpid(), THREADS)
+    if _pool is None or _pool[0] != key:
+        _pool = (key, ThreadPoolExecutor(THREADS, thread_name_prefix="hoverform"))
+    return _pool[1]
