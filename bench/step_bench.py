@@ -127,7 +127,7 @@ def floor(su, calls: list, replay: int, daqp_alone: bool = False) -> dict:
         res = rti.qp.solve(q, J, bl, bu)
         per_step.append(res.clock if daqp_alone else time.perf_counter() - t0)
         bad += int(np.isnan(res.dz).any(axis=1).sum())
-        by_daqp += sum(lam is not None for lam in rti.qp.lam) if not daqp_alone else 0
+        by_daqp += len(rti.qp.lam) if not daqp_alone else 0
     note = f"{len(per_step)} steps, {bad} QPs not solved"
     if not daqp_alone:
         note += f"; {by_daqp} of {len(per_step) * rti.n} QPs went to DAQP (the equality step failed its gate)"

@@ -233,7 +233,7 @@ class Daqp(QpBackend):
         self.H = np.ascontiguousarray(H.full())
         nz, ng = J.size2(), J.size1()
         self.sense = np.r_[np.zeros(nz), np.where(eq, 5, 0)].astype(np.int32)
-        self.lam = [None] * n
+        self.lam = {}                # block: DAQP's multipliers there, for blocks DAQP solved last
         self.settings = dict(self.options.daqp)
         self.tol = float(self.settings.get("primal_tol", self.PRIMAL_TOL))
         self.shape, self.at = (ng, nz), (np.asarray(J.row()), np.repeat(np.arange(nz), np.diff(np.asarray(J.colind()))))
@@ -262,12 +262,12 @@ class Daqp(QpBackend):
         else:
             dz, solved = np.empty_like(q), np.zeros(len(q), bool)
         flags, iters, clock = [], int(solved.any()), 0.0
-        for i in np.flatnonzero(solved):
-            self.lam[i] = None          # no inequality active: DAQP, if needed next, starts from its equalities
+        for i in [i for i in self.lam if solved[i]]:
+            del self.lam[i]             # no inequality active: DAQP, if needed next, starts from its equalities
         rest = np.flatnonzero(~solved)
         Jd = self.dense_J(J[rest]) if len(rest) else None
         for j, i in enumerate(rest):
-            kw = {"dual_start": self.lam[i]} if self.lam[i] is not None else {}
+            kw = {"dual_start": self.lam[i]} if i in self.lam else {}
             x, _, flag, info = self.daqp.solve(self.H, q[i], Jd[j], bu[i], bl[i], self.sense, **kw, **self.settings)
             flags.append(flag)
             iters = max(iters, int(info.get("iterations", 0)))
@@ -275,7 +275,8 @@ class Daqp(QpBackend):
             if flag == 1:
                 dz[i], self.lam[i] = x, np.asarray(info["lam"])
             else:
-                dz[i], self.lam[i] = np.nan, None
+                dz[i] = np.nan
+                self.lam.pop(i, None)
         bad = sorted({f for f in flags if f != 1})
         return QpResult(dz, not bad, "qp solved" if not bad else f"daqp exit flags {bad}", iters,
                         self.ITERATION_LIMIT in flags, float(clock))
