@@ -288,6 +288,22 @@ def test_the_block_inverse_is_the_inverse_and_as_sparse_as_its_blocks():
         _block_inverse(H)
 
 
+def test_the_compiled_equality_step_is_the_one_on_casadis_vm():
+    """The step compiled to C gives what CasADi's VM gives for the same function (to rounding)."""
+    from hoverform import codegen
+    from hoverform.solvers.qp import EqualityStep
+
+    s, q, J, bl, bu = _daqp_qps(True)
+    args = (s.qp.H, s.J_sp, s.qp.sense[s.nz:] == 5, s.n)
+    c, vm = EqualityStep(*args, compile=True), EqualityStep(*args, compile=False)
+    if not isinstance(c.pieces[0], codegen.CFunction):
+        pytest.skip("no C compiler")
+    (dz1, v1), (dz2, v2) = c(q, J, bl, bu), vm(q, J, bl, bu)
+    np.testing.assert_allclose(dz1, dz2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(v1, v2, rtol=0, atol=1e-12)
+    assert np.all(v1 < s.qp.tol)
+
+
 def test_the_equality_step_in_pieces_on_threads_is_the_same_step(monkeypatch):
     """Blocks split into padded pieces (one compiled map each, on threads): the same dz and
     violations as one piece, block by block."""
