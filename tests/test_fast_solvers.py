@@ -288,6 +288,16 @@ def test_the_block_inverse_is_the_inverse_and_as_sparse_as_its_blocks():
         _block_inverse(H)
 
 
+def test_a_step_too_long_to_compile_leaves_every_block_to_daqp(monkeypatch):
+    from hoverform.solvers.qp import EqualityStep
+
+    monkeypatch.setattr(EqualityStep, "MAX_INSTRUCTIONS", 1000)
+    s, q, J, bl, bu = _daqp_qps(True)
+    assert s.qp.step is None
+    res = s.qp.solve(q, J, bl, bu)
+    assert res.ok and len(s.qp.lam) == s.n            # DAQP solved (and keeps multipliers for) every block
+
+
 def test_the_compiled_equality_step_is_the_one_on_casadis_vm():
     """The step compiled to C gives what CasADi's VM gives for the same function (to rounding)."""
     from hoverform import codegen

@@ -107,15 +107,16 @@ class EqualityStep:
     (A W A') lam = b' + A W g and dz_f = W (A' lam - g), A W A' by an LDL' factorisation.
     The function reads only J's structural nonzeros, and H by W and H_fF as inputs, so one
     compiled library serves every weighting of one problem structure. Its length grows as the
-    cube of the equalities (N = 7 collocation points: 20 000 instructions, N = 11: 75 000):
-    beyond MAX_INSTRUCTIONS it would take longer than DAQP on the block, and :meth:`make` gives None."""
+    cube of the equalities (N = 7 collocation points: 20 000 instructions, compiled in ~10 s;
+    N = 11: 75 000, ~18 s, 109 us a block against 487 for daqp.solve): past MAX_INSTRUCTIONS
+    the compile alone would take minutes, and :meth:`make` gives None (DAQP on every block)."""
 
-    BAND = 64                   # blocks of a piece at least, for the pieces to go on threads
-    MAX_INSTRUCTIONS = 45_000   # N = 9 (42 000): ~40 us a block, about DAQP's time on it
+    BAND = 64                    # blocks of a piece at least, for the pieces to go on threads
+    MAX_INSTRUCTIONS = 150_000   # N = 13: 122 000; N = 15: 185 000
 
     @classmethod
     def make(cls, H: np.ndarray, J: ca.Sparsity, eq: np.ndarray, n: int, compile: bool = True):
-        """The step, or None where H_ff is not positive definite or the step is too long to pay."""
+        """The step, or None where H_ff is not positive definite or the step is too long to compile."""
         try:
             return cls(H, J, eq, n, compile)
         except (np.linalg.LinAlgError, _TooLong):
@@ -237,7 +238,7 @@ class Daqp(QpBackend):
         self.settings = dict(self.options.daqp)
         self.tol = float(self.settings.get("primal_tol", self.PRIMAL_TOL))
         self.shape, self.at = (ng, nz), (np.asarray(J.row()), np.repeat(np.arange(nz), np.diff(np.asarray(J.colind()))))
-        # None where H is not positive definite (DAQP alone will say so) or the step would not pay
+        # None where H is not positive definite (DAQP alone will say so) or the step is too long
         self.step = EqualityStep.make(self.H, J, eq, n, self.options.codegen) if self.options.equality_step else None
 
     def dense_J(self, J: np.ndarray) -> np.ndarray:
