@@ -291,7 +291,7 @@ def test_the_block_inverse_is_the_inverse_and_as_sparse_as_its_blocks():
 def test_a_step_too_long_to_compile_leaves_every_block_to_daqp(monkeypatch):
     from hoverform.solvers.qp import EqualityStep
 
-    monkeypatch.setattr(EqualityStep, "MAX_INSTRUCTIONS", 1000)
+    monkeypatch.setattr(EqualityStep, "MAX_ROWS", 10)
     s, q, J, bl, bu = _daqp_qps(True)
     assert s.qp.step is None
     res = s.qp.solve(q, J, bl, bu)

@@ -108,11 +108,11 @@ class EqualityStep:
     The function reads only J's structural nonzeros, and H by W and H_fF as inputs, so one
     compiled library serves every weighting of one problem structure. Its length grows as the
     cube of the equalities (N = 7 collocation points: 20 000 instructions, compiled in ~10 s;
-    N = 11: 75 000, ~18 s, 109 us a block against 487 for daqp.solve): past MAX_INSTRUCTIONS
-    the compile alone would take minutes, and :meth:`make` gives None (DAQP on every block)."""
+    N = 11: 75 000, ~18 s, 109 us a block against 487 for daqp.solve): past MAX_ROWS rows the
+    compile alone would take minutes, and :meth:`make` gives None (DAQP on every block)."""
 
-    BAND = 64                    # blocks of a piece at least, for the pieces to go on threads
-    MAX_INSTRUCTIONS = 150_000   # N = 13: 122 000; N = 15: 185 000
+    BAND = 64          # blocks of a piece at least, for the pieces to go on threads
+    MAX_ROWS = 64      # equality rows left after the elimination (N = 13: 60 rows, 122 000 instructions)
 
     @classmethod
     def make(cls, H: np.ndarray, J: ca.Sparsity, eq: np.ndarray, n: int, compile: bool = True):
@@ -138,9 +138,9 @@ class EqualityStep:
         self.free = np.setdiff1d(np.arange(nz), self.fix_cols)
         self.W = _block_inverse(H[np.ix_(self.free, self.free)])      # LinAlgError: H_ff not positive definite
         self.H_fF = H[np.ix_(self.free, self.fix_cols)]
+        if len(self.rest) > self.MAX_ROWS:
+            raise _TooLong(len(self.rest))
         fn = self._function(J, eq)
-        if fn.n_instructions() > self.MAX_INSTRUCTIONS:
-            raise _TooLong(fn.n_instructions())
         k = 2 * threads.THREADS if threads.THREADS > 1 and n >= 2 * threads.THREADS * self.BAND else 1
         self.m = -(-n // k)                      # blocks a piece; the last piece padded
         k = -(-n // self.m)
@@ -194,7 +194,7 @@ class EqualityStep:
 
 
 class _TooLong(Exception):
-    """The equality step's function is longer than EqualityStep.MAX_INSTRUCTIONS."""
+    """The equality step has more rows than EqualityStep.MAX_ROWS."""
 
 
 def _block_inverse(H: np.ndarray) -> ca.DM:
