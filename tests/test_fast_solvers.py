@@ -288,6 +288,20 @@ def test_the_block_inverse_is_the_inverse_and_as_sparse_as_its_blocks():
         _block_inverse(H)
 
 
+def test_the_equality_step_takes_infinite_bounds_as_their_clipped_stand_ins():
+    s, q, J, bl, bu = _daqp_qps(True)
+    inf_lo, inf_hi = np.where(bl <= -s.qp.inf, -np.inf, bl), np.where(bu >= s.qp.inf, np.inf, bu)
+    assert np.isinf(inf_lo).any() and np.isinf(inf_hi).any()
+    (dz1, ok1), (dz2, ok2) = s.qp.equality_step(q, J, bl, bu), s.qp.equality_step(q, J, inf_lo, inf_hi)
+    np.testing.assert_array_equal(dz1, dz2)
+    assert ok1.all() and ok2.all()
+    np.testing.assert_array_equal(s.qp.solve(q, J, inf_lo, inf_hi).dz, dz1)
+    s.qp.tol = 1e-15                     # every block to DAQP, which gets the clipped bounds
+    a, b = s.qp.solve(q, J, inf_lo, inf_hi), s.qp.solve(q, J, bl, bu)
+    assert a.ok and b.ok
+    np.testing.assert_allclose(a.dz, b.dz, rtol=0, atol=1e-12)
+
+
 def test_a_step_too_long_to_compile_leaves_every_block_to_daqp(monkeypatch):
     from hoverform.solvers.qp import EqualityStep
 

@@ -176,7 +176,7 @@ class EqualityStep:
         return ca.Function("rti_eq_step", [q, Jnz, bl, bu, W, H_fF], [dz, ca.mmax(viol)])
 
     def __call__(self, q, J, bl, bu) -> tuple[np.ndarray, np.ndarray]:
-        """(dz (n, nz), viol (n,)) for the blocks' QPs (q (n, nz), J's nonzeros (n, nnz), bl, bu clipped)."""
+        """(dz (n, nz), viol (n,)) for the blocks' QPs (q (n, nz), J's nonzeros (n, nnz), bl, bu; +-inf allowed)."""
         if len(self.pieces) == 1:
             return self._piece(0, q, J, bl, bu)
         out = threads.each(lambda k: self._piece(k, q, J, bl, bu), len(self.pieces))
@@ -257,8 +257,7 @@ class Daqp(QpBackend):
         return dz, np.isfinite(viol) & (viol <= self.tol) & np.isfinite(dz).all(axis=1)
 
     def solve(self, q, J, bl, bu):
-        bl, bu = self.clip(bl), self.clip(bu)
-        if self.step is not None:
+        if self.step is not None:       # infinite bounds are fine there; DAQP's are clipped
             dz, solved = self.equality_step(q, J, bl, bu)
         else:
             dz, solved = np.empty_like(q), np.zeros(len(q), bool)
@@ -266,10 +265,11 @@ class Daqp(QpBackend):
         for i in [i for i in self.lam if solved[i]]:
             del self.lam[i]             # no inequality active: DAQP, if needed next, starts from its equalities
         rest = np.flatnonzero(~solved)
-        Jd = self.dense_J(J[rest]) if len(rest) else None
+        if len(rest):
+            Jd, lo, hi = self.dense_J(J[rest]), self.clip(bl[rest]), self.clip(bu[rest])
         for j, i in enumerate(rest):
             kw = {"dual_start": self.lam[i]} if i in self.lam else {}
-            x, _, flag, info = self.daqp.solve(self.H, q[i], Jd[j], bu[i], bl[i], self.sense, **kw, **self.settings)
+            x, _, flag, info = self.daqp.solve(self.H, q[i], Jd[j], hi[j], lo[j], self.sense, **kw, **self.settings)
             flags.append(flag)
             iters = max(iters, int(info.get("iterations", 0)))
             clock += info.get("setup_time", 0.0) + info.get("solve_time", 0.0)
