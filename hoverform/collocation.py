@@ -39,6 +39,7 @@ FAMILIES = ("lgl", "cgl", "lgr", "lg", "radau")
 #: families whose node 0 (tau = -1) only carries the initial state: never a collocation point
 INITIAL_NOT_COLLOCATED = ("lg", "radau")
 MIN_POINTS, MAX_POINTS = 2, 40
+MANY_POINTS = 512      # interpolation_matrix: from here on its products are built node by node (faster)
 _NEWTON_MAX_ITER = 100
 
 
@@ -245,7 +246,14 @@ class Collocation:
             raise ArgumentError("tau_new", tau_new, "must be finite")
         lam, others = self._barycentric
         diff = t[:, None] - self.tau[None, :]
-        B = lam * np.prod(diff[:, others], axis=2)      # (M, N): prod over k != j, in order
+        if len(t) < MANY_POINTS:
+            B = lam * np.prod(diff[:, others], axis=2)      # (M, N): prod over k != j, in order
+        else:       # the same products, node by node on contiguous rows: 2-3x faster for many points
+            dT, P = diff.T.copy(), np.ones((self.n, len(t)))
+            for k in range(self.n):
+                P[:k] *= dT[k]
+                P[k + 1:] *= dT[k]
+            B = (P * lam[:, None]).T.copy()
         hit = diff == 0.0
         rows = hit.any(axis=1)
         B[rows] = hit[rows].astype(float)

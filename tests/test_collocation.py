@@ -249,6 +249,20 @@ def test_interpolation_identity_at_nodes_and_scalar(family):
     assert c.interpolation_matrix(0.25).shape == (1, 7)
 
 
+@pytest.mark.parametrize("family", FAMILIES)
+def test_interpolation_of_many_points_is_that_of_few(family, monkeypatch):
+    """Many points take the node-by-node products (the same products: equal here bit for bit, to
+    rounding whatever NumPy's reduction order); a point that is a node still gets its unit row."""
+    from hoverform import collocation as col
+
+    c = collocation(family, 7)
+    t = np.r_[np.random.default_rng(5).uniform(-1.5, 1.5, 600), c.tau]
+    many = c.interpolation_matrix(t)
+    monkeypatch.setattr(col, "MANY_POINTS", 10**9)
+    np.testing.assert_allclose(many, c.interpolation_matrix(t), rtol=1e-13, atol=0)
+    np.testing.assert_array_equal(many[-7:], np.eye(7))
+
+
 def test_interpolation_shift_warm_start():
     # Shift a solution by a fraction of the horizon: evaluate at the shifted nodes.
     c = collocation("lgl", 8)

@@ -144,7 +144,7 @@ class RealTimeIteration(Solver):
     def solve(self, p, x0) -> SolveResult:
         """One QP per block; the first call iterates (``init_iter`` QPs) to a solution."""
         t0 = time.perf_counter()
-        X = np.asarray(x0, float).reshape(self.n, self.nz).copy()
+        X = np.asarray(x0, float).reshape(self.n, self.nz)      # never written in place: X + dz is new
         P = np.asarray(p, float).reshape(self.n, self.np_)
         n_iter = 1 if self.started else self.options.init_iter
         cost, iters, limit, res = float("nan"), 0, n_iter > 1, None
@@ -156,7 +156,7 @@ class RealTimeIteration(Solver):
             if not res.ok or not np.all(np.isfinite(res.dz)):
                 break
             cost = self.model_cost(f, grad, res.dz)
-            if np.max(np.abs(res.dz)) < STEP_TOL:
+            if n_iter > 1 and np.max(np.abs(res.dz)) < STEP_TOL:
                 limit = False          # the first plan converged
                 break
         ok = bool(res.ok and np.all(np.isfinite(X)))
