@@ -145,7 +145,7 @@ class EqualityStep:
         self.m = -(-n // k)                      # blocks a piece; the last piece padded
         k = -(-n // self.m)
         mapped = fn.map(f"{fn.name()}_{self.m}", "serial", self.m, [4, 5], [])    # W, H_fF: one for all
-        first = codegen.function(mapped, compile, opt="-O1")      # ~20 000 instructions: -O2 takes longer for ~5 %
+        first = codegen.function(mapped, compile, opt="-O1")      # a long function: -O2 compiles longer, no faster
         self.pieces = [first] + [first.copy() for _ in range(k - 1)]
         self.consts = (np.array(self.W.nonzeros()), self.H_fF.T.ravel())   # column-major
 
@@ -237,7 +237,9 @@ class Daqp(QpBackend):
         self.lam = {}                # block: DAQP's multipliers there, for blocks DAQP solved last
         self.settings = dict(self.options.daqp)
         self.tol = float(self.settings.get("primal_tol", self.PRIMAL_TOL))
-        self.shape, self.at = (ng, nz), (np.asarray(J.row()), np.repeat(np.arange(nz), np.diff(np.asarray(J.colind()))))
+        self.shape = (ng, nz)
+        # (row, column) of each of J's nonzeros, in CasADi's order
+        self.at = np.asarray(J.row()), np.repeat(np.arange(nz), np.diff(np.asarray(J.colind())))
         # None where H is not positive definite (DAQP alone will say so) or the step is too long
         self.step = EqualityStep.make(self.H, J, eq, n, self.options.codegen) if self.options.equality_step else None
 
