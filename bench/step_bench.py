@@ -10,7 +10,7 @@ in the closed loop, records every solver call (parameters and warm guess),
 and replays the same OCPs through
 
 - **floor**: our QP back end alone on the very QPs of our RTI (the same
-  linearisation): the batched equality step, and DAQP where its point fails
+  linearisation): the compiled equality step, and DAQP where its point fails
   the gate, by wall time; and DAQP alone on every block, by its own clocks
   (setup + solve, no Python in between), summed over craft;
 - **sqpmethod+qrqp**: what a CasADi user writes first, one ``nlpsol("sqpmethod",
@@ -117,7 +117,7 @@ def _stats(per_step: list) -> tuple[float, float]:
 
 def floor(su, calls: list, replay: int, daqp_alone: bool = False) -> dict:
     """Our QP back end alone on the QPs of our RTI at the recorded points, warm-started as in
-    the loop: its wall time per step (the batched equality step, DAQP where its point fails the
+    the loop: its wall time per step (the compiled equality step, DAQP where its point fails the
     gate: a bound or inequality violated, or the equalities' residual above primal_tol).
     ``daqp_alone``: DAQP on every block instead, by its own clocks (summed over craft)."""
     rti = _rti(su, equality_step=not daqp_alone)

@@ -3,8 +3,9 @@
 NumPy lets go of the GIL inside its loops, matrix products and solves, so work
 split into long enough pieces runs side by side. BLAS is held to one thread of
 its own meanwhile: its threads and ours would fight over the same cores
-(measured: the QPs' batched equality step of 1025 blocks, 73-82 ms on one of our
-threads with BLAS on one, 85-107 ms with BLAS on two; 32-46 ms on two of ours).
+(measured on the QPs' equality step of 1025 blocks when it was batched NumPy:
+73-82 ms on one of our threads with BLAS on one, 85-107 ms with BLAS on two;
+32-46 ms on two of ours).
 Compiled code called through ctypes lets go of the GIL too. The threads are made
 once and kept: a new pool for every call cost 1.3 ms (0.3 ms kept).
 """

@@ -47,7 +47,7 @@ class RtiOptions(Options):
     init_iter: int = 30           # QPs of the first (untimed) plan, from the cold guess
     blocks: bool = True           # false: the whole NLP as one QP
     daqp: dict = field(default_factory=dict)         # daqp: DAQP settings, e.g. primal_tol
-    equality_step: bool = True    # daqp: all blocks first under their equalities alone, batched (Daqp)
+    equality_step: bool = True    # daqp: all blocks first under their equalities alone, compiled (EqualityStep)
     conic: str = "daqp"           # conic: the CasADi conic plug-in
     qp_options: dict = field(default_factory=dict)   # conic, qpsolvers: that QP solver's own options
     threads: int = 1              # conic: > 1 maps the blocks' QPs over that many threads
