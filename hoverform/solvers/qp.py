@@ -124,9 +124,8 @@ class EqualityStep:
 
     def __init__(self, H: np.ndarray, J: ca.Sparsity, eq: np.ndarray, n: int, compile: bool = True):
         nz, ng = J.size2(), J.size1()
-        rows = np.asarray(J.row())
+        rows, cols = (np.asarray(v) for v in J.get_triplet())     # of J's nonzeros, in CasADi's order
         per_row = np.bincount(rows, minlength=ng)
-        cols = np.repeat(np.arange(nz), np.diff(np.asarray(J.colind())))
         eq_rows = np.flatnonzero(eq)
         fix = [r for r in eq_rows if per_row[r] == 1]
         col_of = dict(zip(rows.tolist(), cols.tolist()))
@@ -238,8 +237,7 @@ class Daqp(QpBackend):
         self.settings = dict(self.options.daqp)
         self.tol = float(self.settings.get("primal_tol", self.PRIMAL_TOL))
         self.shape = (ng, nz)
-        # (row, column) of each of J's nonzeros, in CasADi's order
-        self.at = np.asarray(J.row()), np.repeat(np.arange(nz), np.diff(np.asarray(J.colind())))
+        self.at = tuple(np.asarray(v) for v in J.get_triplet())     # (rows, columns) of J's nonzeros
         # None where H is not positive definite (DAQP alone will say so) or the step is too long
         self.step = EqualityStep.make(self.H, J, eq, n, self.options.codegen) if self.options.equality_step else None
 
@@ -408,7 +406,7 @@ class Cvxpy(QpBackend):
         self.Jnz = cp.Parameter(J.nnz())
         self.lo, self.hi = cp.Parameter(nx + ng), cp.Parameter(nx + ng)
         # J dz as a sum over J's nonzeros: parameter x (selection of dz), DPP-affine
-        rows, cols = np.asarray(J.get_triplet()[0]), np.asarray(J.get_triplet()[1])
+        rows, cols = (np.asarray(v) for v in J.get_triplet())
         S_row = sp.csc_matrix((np.ones(len(rows)), (rows, np.arange(len(rows)))), shape=(ng, len(rows)))
         S_col = sp.csc_matrix((np.ones(len(cols)), (np.arange(len(cols)), cols)), shape=(len(cols), nx))
         Jdz = S_row @ cp.multiply(self.Jnz, S_col @ self.dz)
