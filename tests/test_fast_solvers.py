@@ -329,8 +329,8 @@ def test_the_compiled_equality_step_is_the_one_on_casadis_vm():
 
 
 def test_the_equality_step_in_pieces_on_threads_is_the_same_step(monkeypatch):
-    """Blocks split into padded pieces (one compiled map each, on threads): the same dz and
-    violations as one piece, block by block."""
+    """Blocks split into pieces (one compiled map each, on threads; the last overlapping the one
+    before): the same dz and violations as one piece, block by block."""
     from hoverform import threads
     from hoverform.solvers.qp import EqualityStep
 
@@ -339,7 +339,7 @@ def test_the_equality_step_in_pieces_on_threads_is_the_same_step(monkeypatch):
     monkeypatch.setattr(threads, "THREADS", 2)
     monkeypatch.setattr(EqualityStep, "BAND", 2)
     split = EqualityStep(s.qp.H, s.J_sp, s.qp.sense[s.nz:] == 5, 10, compile=False)
-    assert (split.m, len(split.pieces)) == (3, 4)       # the last piece: 1 block and 2 of padding
+    assert (split.m, len(split.pieces)) == (3, 4)       # the last piece: blocks 7-9, 7 and 8 given again
     (dz1, v1), (dz2, v2) = one(q, J, bl, bu), split(q, J, bl, bu)
     assert dz2.shape == (10, s.nz)
     np.testing.assert_array_equal(dz1, dz2)

@@ -141,7 +141,7 @@ class EqualityStep:
             raise _TooLong(len(self.rest))
         fn = self._function(J, eq)
         k = 2 * threads.THREADS if threads.THREADS > 1 and n >= 2 * threads.THREADS * self.BAND else 1
-        self.m = -(-n // k)                      # blocks a piece; the last piece padded
+        self.m = -(-n // k)                      # blocks a piece; the last one overlaps the one before
         k = -(-n // self.m)
         mapped = fn.map(f"{fn.name()}_{self.m}", "serial", self.m, [4, 5], [])    # W, H_fF: one for all
         first = codegen.function(mapped, compile, opt="-O1")      # a long function: -O2 compiles longer, no faster
@@ -182,14 +182,13 @@ class EqualityStep:
         return np.concatenate([dz for dz, _ in out]), np.concatenate([v for _, v in out])
 
     def _piece(self, k: int, *data) -> tuple[np.ndarray, np.ndarray]:
-        """Piece k's blocks; the last piece padded with its last block repeated (results dropped)."""
+        """Piece k's m blocks (views, no copy); the last piece ends at the last block, so it
+        overlaps the one before, whose blocks it gives again (dropped here)."""
         m = self.m
-        part = [a[k * m:(k + 1) * m] for a in data]
-        short = m - len(part[0])
-        if short:
-            part = [np.concatenate([a, np.repeat(a[-1:], short, axis=0)]) for a in part]
-        dz, viol = self.pieces[k](*part, *self.consts)
-        return dz.reshape(m, -1)[:m - short].copy(), viol[:m - short].copy()
+        lo = min(k * m, len(data[0]) - m)
+        dz, viol = self.pieces[k](*(a[lo:lo + m] for a in data), *self.consts)
+        again = k * m - lo
+        return dz.reshape(m, -1)[again:].copy(), viol[again:].copy()
 
 
 class _TooLong(Exception):
