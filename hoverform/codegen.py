@@ -7,11 +7,18 @@ callable on NumPy buffers (:class:`CFunction`). Without a compiler, or if
 compiling fails, it warns once and returns ``fn`` on CasADi's virtual machine
 behind the same call (:class:`VMFunction`). Cache: ``$HOVERFORM_CACHE`` or
 ``~/.cache/hoverform``.
+
+``batched(fn, n)`` evaluates an SX function on n blocks of inputs: compiled
+from fn's own instructions so that each instruction works on ``LANES`` blocks
+at once, in the lanes of one SIMD vector (GCC's and Clang's vector types;
+:class:`LaneFunction`), else CasADi's ``map`` compiled as above.
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
+import math
 import os
 import shutil
 import subprocess
@@ -20,6 +27,7 @@ import warnings
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from .disk import cache_dir
 
@@ -36,11 +44,10 @@ def compiler() -> str | None:
     return None
 
 
-def _warn(msg: str) -> None:
+def _warn(msg: str, fallback: str = "the CasADi virtual machine") -> None:
     global _warned
     if not _warned:
-        warnings.warn(f"hoverform.codegen: {msg}; using the CasADi virtual machine instead", RuntimeWarning,
-                      stacklevel=3)
+        warnings.warn(f"hoverform.codegen: {msg}; using {fallback} instead", RuntimeWarning, stacklevel=3)
         _warned = True
 
 
@@ -55,14 +62,18 @@ def source(fn: ca.Function) -> str:
 
 def library(fn: ca.Function, opt: str = OPT) -> Path | None:
     """``fn`` compiled at ``opt`` (cached by the hash of its source), or None (warned) without a compiler."""
+    return _compile(fn.name(), source(fn), (opt, *FLAGS))
+
+
+def _compile(name: str, src: str, flags: tuple[str, ...], fallback: str = "the CasADi virtual machine") -> Path | None:
+    """The shared library of C source ``src`` (cached by the hash of the source, flags, compiler
+    and CPU), or None (warned once) without a compiler or where compiling fails."""
     cc = compiler()
     if cc is None:
-        _warn("no C compiler found")
+        _warn("no C compiler found", fallback)
         return None
-    src = source(fn)
-    flags = (opt, *FLAGS)
-    digest = hashlib.sha256((src + " ".join(flags) + cc).encode()).hexdigest()[:20]
-    lib = cache_dir() / f"{fn.name()}_{digest}.so"
+    digest = hashlib.sha256((src + " ".join(flags) + cc + _cpu()).encode()).hexdigest()[:20]
+    lib = cache_dir() / f"{name}_{digest}.so"
     if not lib.exists():
         lib.parent.mkdir(parents=True, exist_ok=True)
         c_file = lib.with_suffix(".c")
@@ -70,10 +81,20 @@ def library(fn: ca.Function, opt: str = OPT) -> Path | None:
         tmp_lib = lib.with_suffix(f".{os.getpid()}.tmp.so")
         proc = subprocess.run([cc, *flags, str(c_file), "-o", str(tmp_lib), "-lm"], capture_output=True, text=True)
         if proc.returncode != 0:
-            _warn(f"compiling {c_file.name} failed: {proc.stderr.strip().splitlines()[-1] if proc.stderr else proc.returncode}")
+            last = proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else proc.returncode
+            _warn(f"compiling {c_file.name} failed: {last}", fallback)
             return None
         os.replace(tmp_lib, lib)          # atomic: concurrent jobs never load a half-written library
     return lib
+
+
+def _cpu() -> str:
+    """This CPU's feature flags (a library built with -march=native runs only where they hold)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next((line for line in f if line.startswith(("flags", "Features"))), "")
+    except OSError:
+        return ""
 
 
 class CFunction:
@@ -149,3 +170,151 @@ def function(fn: ca.Function, compile: bool = True, opt: str = OPT) -> "CFunctio
     """``fn`` compiled (``cfunction``), or on CasADi's VM when ``compile`` is false or it can't be."""
     c = cfunction(fn, opt) if compile else None
     return c if c is not None else VMFunction(fn)
+
+
+# -- many blocks at once: one SIMD lane a block ---------------------------------------
+LANES = 8         # blocks an instruction works on: 8 doubles fill one AVX-512 register (two AVX2, four SSE2)
+SEGMENT = 400     # instructions a C function: gcc's register allocation grows faster than the length
+LANE_FLAGS = ("-O1", "-march=native", "-ffp-contract=off", *FLAGS)    # no fused multiply-add: CasADi's VM's bits
+_ARITH = {ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}", ca.OP_DIV: "{0} / {1}",
+          ca.OP_NEG: "-{0}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "{0} + {0}", ca.OP_INV: "1.0 / {0}",
+          ca.OP_ASSIGN: "{0}", ca.OP_FABS: "ABS({0})",
+          ca.OP_FMAX: "PICK(({0} > {1}) | ({1} != {1}), {0}, {1})",     # C's fmax, fmin: a NaN operand loses
+          ca.OP_FMIN: "PICK(({0} < {1}) | ({1} != {1}), {0}, {1})",
+          ca.OP_IF_ELSE_ZERO: "PICK({0} != 0.0, {1}, ZERO)",
+          ca.OP_LT: "ONE({0} < {1})", ca.OP_LE: "ONE({0} <= {1})", ca.OP_EQ: "ONE({0} == {1})",
+          ca.OP_NE: "ONE({0} != {1})", ca.OP_NOT: "ONE({0} == 0.0)",
+          ca.OP_AND: "ONE(({0} != 0.0) & ({1} != 0.0))", ca.OP_OR: "ONE(({0} != 0.0) | ({1} != 0.0))"}
+#: lanes have no branches: a comparison gives a mask (all bits set where true), and these select by it
+_MACROS = ("#define ZERO ((hv){})",
+           "#define PICK(m, a, b) ((hv)(((hm)(a) & (m)) | ((hm)(b) & ~(m))))",     # a where m, else b
+           "#define ONE(m) PICK(m, ZERO + 1.0, ZERO)",
+           "#define ABS(a) ((hv)((hm)(a) & ((hm){} + 0x7fffffffffffffffLL)))")     # the sign bit cleared
+#: C libm functions (the same as the VM calls), applied lane by lane
+_LIBM = {ca.OP_SQRT: "sqrt", ca.OP_SIN: "sin", ca.OP_COS: "cos", ca.OP_TAN: "tan", ca.OP_EXP: "exp",
+         ca.OP_LOG: "log", ca.OP_TANH: "tanh", ca.OP_SINH: "sinh", ca.OP_COSH: "cosh", ca.OP_ATAN: "atan",
+         ca.OP_ASIN: "asin", ca.OP_ACOS: "acos", ca.OP_FLOOR: "floor", ca.OP_CEIL: "ceil", ca.OP_ERF: "erf",
+         ca.OP_POW: "pow", ca.OP_ATAN2: "atan2", ca.OP_FMOD: "fmod", ca.OP_HYPOT: "hypot"}    # lane by lane
+
+
+class Unsupported(Exception):
+    """An instruction the lanes do not have (OP_PRINTME, OP_SIGN...), or a function not of SX."""
+
+
+def _literal(c: float) -> str:
+    return "INFINITY" if c == math.inf else "(-INFINITY)" if c == -math.inf else "NAN" if c != c else c.hex()
+
+
+def lanes_source(fn: ca.Function, lanes: int, shared=()) -> str:
+    """C source of ``fn`` on n blocks, ``lanes`` at a time: ``int NAME(const double** arg,
+    double** res, long long n)``, input i n rows of its nonzeros one after the other (one row
+    for the ``shared`` inputs), each output n rows. The last group of lanes ends at block n - 1
+    and overlaps the one before (n >= lanes), so no block is padded. The instructions are
+    fn's own (OP_INPUT, OP_CONST, arithmetic...), each on a vector of ``lanes`` doubles, in
+    functions of SEGMENT instructions sharing one work array; Unsupported where fn has an
+    instruction the lanes do not."""
+    if not fn.is_a("SXFunction"):
+        raise Unsupported(f"{fn.name()} is not an SX function")
+    W, name, shared = lanes, fn.name(), set(shared)
+    nin = [fn.nnz_in(i) for i in range(fn.n_in())]
+    nout = [fn.nnz_out(i) for i in range(fn.n_out())]
+    body = []
+    for k in range(fn.n_instructions()):
+        op, a, o = fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k)
+        if op == ca.OP_INPUT:
+            i, j = a
+            rhs = (f"ZERO + x{i}[{j}]" if i in shared
+                   else "(hv){" + ", ".join(f"x{i}[{l * nin[i] + j}]" for l in range(W)) + "}")
+            body.append(f"w[{o[0]}] = {rhs};")
+        elif op == ca.OP_OUTPUT:
+            i, j = o
+            body.append(" ".join(f"y{i}[{l * nout[i] + j}] = w[{a[0]}][{l}];" for l in range(W)))
+        elif op == ca.OP_CONST:
+            body.append(f"w[{o[0]}] = ZERO + {_literal(fn.instruction_constant(k))};")
+        elif op in _ARITH:
+            body.append(f"w[{o[0]}] = " + _ARITH[op].format(*(f"w[{j}]" for j in a)) + ";")
+        elif op in _LIBM:
+            args = ", ".join(f"w[{j}][l]" for j in a)
+            body.append(f"for (int l = 0; l < {W}; l++) w[{o[0]}][l] = {_LIBM[op]}({args});")
+        else:
+            raise Unsupported(f"{fn.name()}: instruction {op} has no lanes")
+    xs = ", ".join([f"const double* restrict x{i}" for i in range(len(nin))]
+                   + [f"double* restrict y{i}" for i in range(len(nout))])
+    at = ", ".join([f"arg[{i}]" + ("" if i in shared else f" + b * {nin[i]}") for i in range(len(nin))]
+                   + [f"res[{i}] + b * {nout[i]}" for i in range(len(nout))])
+    segments = [body[i:i + SEGMENT] for i in range(0, len(body), SEGMENT)]
+    L = ["#include <math.h>", "#include <stdlib.h>",
+         f"typedef double hv __attribute__((vector_size({8 * W})));",
+         f"typedef long long hm __attribute__((vector_size({8 * W})));", *_MACROS]
+    for s, seg in enumerate(segments):
+        L += [f"static void __attribute__((noinline)) seg{s}(hv* restrict w, {xs}) {{", *("  " + b for b in seg), "}"]
+    L += [f"int {name}(const double** arg, double** res, long long n) {{",
+          f"  if (n < {W}) return 2;     /* fewer blocks than lanes */",
+          f"  hv* w = aligned_alloc(sizeof(hv), {max(fn.sz_w(), 1)} * sizeof(hv));",
+          "  if (!w) return 1;",
+          f"  for (long long g = 0; g < n; g += {W}) {{",
+          f"    long long b = g + {W} <= n ? g : n - {W};"]
+    L += [f"    seg{s}(w, {at});" for s in range(len(segments))]
+    L += ["  }", "  free(w);", "  return 0;", "}"]
+    return "\n".join(L) + "\n"
+
+
+class LaneFunction:
+    """An SX function compiled to run on n blocks, ``lanes`` at a time (:func:`lanes_source`).
+
+    ``lf(*inputs)``: input i as n rows of its nonzeros ((n, nnz_i), C order; one row for the
+    ``shared`` ones); returns each output as a new (n, nnz_out) array. The same arithmetic as
+    CasADi's VM, lane by lane (no fused multiply-add), so the same bits."""
+
+    def __init__(self, fn: ca.Function, n: int, lib: Path, lanes: int, shared=()):
+        self.fn, self.n, self.lanes, self.shared = fn, n, lanes, set(shared)
+        self._f = getattr(ctypes.CDLL(str(lib)), fn.name())
+        self._f.restype, self._f.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_longlong]
+        self._sizes = [fn.nnz_in(i) * (1 if i in self.shared else n) for i in range(fn.n_in())]
+        self._nout = [fn.nnz_out(i) for i in range(fn.n_out())]
+        self._arg = (ctypes.c_void_p * fn.n_in())()
+        self._res = (ctypes.c_void_p * fn.n_out())()
+
+    @classmethod
+    def make(cls, fn: ca.Function, n: int, shared=()) -> "LaneFunction | None":
+        """``fn`` on n blocks in lanes, or None where it has no lanes (Unsupported) or fails to compile."""
+        lanes = min(LANES, 1 << int(math.log2(n)))
+        try:
+            src = lanes_source(fn, lanes, shared)
+        except Unsupported:
+            return None
+        lib = _compile(f"{fn.name()}_lanes{lanes}", src, LANE_FLAGS, fallback="CasADi's map")
+        return None if lib is None else cls(fn, n, lib, lanes, shared)
+
+    def __call__(self, *inputs) -> list[np.ndarray]:
+        keep = [np.ascontiguousarray(x, dtype=float) for x in inputs]
+        for i, a in enumerate(keep):
+            if a.size != self._sizes[i]:
+                raise ValueError(f"input {i} of {self.fn.name()} needs {self._sizes[i]} values, got {a.size}")
+            self._arg[i] = a.ctypes.data
+        out = [np.empty((self.n, m)) for m in self._nout]
+        for i, o in enumerate(out):
+            self._res[i] = o.ctypes.data
+        if self._f(self._arg, self._res, self.n):     # n >= lanes by make(): only malloc can fail
+            raise RuntimeError(f"{self.fn.name()} failed (no memory for its work array)")
+        return out
+
+
+class MappedFunction:
+    """``fn`` on n blocks as CasADi's ``map`` (compiled or on its VM), called as a LaneFunction."""
+
+    def __init__(self, fn: ca.Function, n: int, shared=(), compile: bool = True, opt: str = OPT):
+        self.n = n
+        mapped = fn.map(f"{fn.name()}_{n}", "serial", n, sorted(shared), []) if n > 1 else fn
+        self.call = function(mapped, compile, opt)
+
+    def __call__(self, *inputs) -> list[np.ndarray]:
+        return [np.reshape(o, (self.n, -1)).copy() for o in self.call(*inputs)]
+
+
+def batched(fn: ca.Function, n: int, shared=(), compile: bool = True, opt: str = OPT):
+    """``fn`` on n blocks: inputs as n rows of nonzeros (one row for ``shared``), outputs as
+    (n, nnz_out) arrays. In lanes (:class:`LaneFunction`) where fn is an SX function of
+    instructions the lanes have and n >= 2, else CasADi's map (compiled at ``opt``, or on its VM)."""
+    lf = LaneFunction.make(fn, n, shared) if compile and n >= 2 else None
+    return lf if lf is not None else MappedFunction(fn, n, shared, compile, opt)

@@ -236,7 +236,8 @@ def test_codegen_falls_back_without_a_compiler(monkeypatch):
     ocp, p, x0 = _problem(1, 4)
     s = make(SolverConfig(name="rti_daqp"))
     s.build(ocp.nlp)                                         # still works, on CasADi's VM
-    assert isinstance(s.lin, codegen.VMFunction) and isinstance(s.qp.step.pieces[0], codegen.VMFunction)
+    for f in (s.lin, s.qp.step.fn):
+        assert isinstance(f, codegen.MappedFunction) and isinstance(f.call, codegen.VMFunction)
     assert s.solve(p, x0).success
 
 
@@ -320,7 +321,7 @@ def test_the_compiled_equality_step_is_the_one_on_casadis_vm():
     s, q, J, bl, bu = _daqp_qps(True)
     args = (s.qp.H, s.J_sp, s.qp.sense[s.nz:] == 5, s.n)
     c, vm = EqualityStep(*args, compile=True), EqualityStep(*args, compile=False)
-    if not isinstance(c.pieces[0], codegen.CFunction):
+    if not isinstance(c.fn, codegen.LaneFunction):
         pytest.skip("no C compiler")
     (dz1, v1), (dz2, v2) = c(q, J, bl, bu), vm(q, J, bl, bu)
     np.testing.assert_allclose(dz1, dz2, rtol=0, atol=1e-12)
@@ -328,19 +329,52 @@ def test_the_compiled_equality_step_is_the_one_on_casadis_vm():
     assert np.all(v1 < s.qp.tol)
 
 
-def test_the_equality_step_in_pieces_on_threads_is_the_same_step(monkeypatch):
-    """Blocks split into pieces (one compiled map each, on threads; the last overlapping the one
-    before): the same dz and violations as one piece, block by block."""
-    from hoverform import threads
-    from hoverform.solvers.qp import EqualityStep
+def _lane_probe():
+    """An SX function of every instruction the lanes have, on two inputs (x mapped, c shared)."""
+    x, c = ca.SX.sym("x", 3), ca.SX.sym("c", 2)
+    a, b = x[0], x[1]
+    arith = [a + b, a - b, a * b, a / b, -a, a ** 2, 2 * a, 1 / b, ca.fabs(a), ca.fmax(a, b), ca.fmin(a, b),
+             ca.if_else(a < b, x[2], a), a < b, a <= b, a == b, a != b, ca.logic_and(a, b), ca.logic_or(a < b, x[2]),
+             a + np.inf * c[0], a * 1.5 + c[1]]
+    libm = [ca.sqrt(ca.fabs(a)), ca.sin(a), ca.cos(a), ca.tan(a), ca.exp(a), ca.log(ca.fabs(b)), ca.tanh(a),
+            ca.sinh(a), ca.cosh(a), ca.atan(a), ca.asin(a / 10), ca.acos(a / 10), ca.floor(a), ca.ceil(a),
+            ca.erf(a), ca.power(ca.fabs(a), b), ca.atan2(a, b), ca.fmod(a, b), ca.hypot(a, b)]
+    return ca.Function("lane_probe", [x, c], [ca.vertcat(*arith), ca.vertcat(*libm), ca.jacobian(arith[3] * x, x)])
 
-    s, q, J, bl, bu = _daqp_qps(True, n_craft=10)
-    one = EqualityStep(s.qp.H, s.J_sp, s.qp.sense[s.nz:] == 5, 10, compile=False)
-    monkeypatch.setattr(threads, "THREADS", 2)
-    monkeypatch.setattr(EqualityStep, "BAND", 2)
-    split = EqualityStep(s.qp.H, s.J_sp, s.qp.sense[s.nz:] == 5, 10, compile=False)
-    assert (split.m, len(split.pieces)) == (3, 4)       # the last piece: blocks 7-9, 7 and 8 given again
-    (dz1, v1), (dz2, v2) = one(q, J, bl, bu), split(q, J, bl, bu)
-    assert dz2.shape == (10, s.nz)
-    np.testing.assert_array_equal(dz1, dz2)
-    np.testing.assert_array_equal(v1, v2)
+
+@pytest.mark.parametrize("n", [10, 3])
+def test_the_lanes_give_the_vms_bits_block_by_block(tmp_path, monkeypatch, n):
+    """Every instruction in lanes (8 blocks at once for n = 10, 2 for n = 3; the last group overlapping
+    the one before): bit for bit what CasADi's VM gives block by block, NaN and infinity included."""
+    monkeypatch.setenv("HOVERFORM_CACHE", str(tmp_path))
+    f = _lane_probe()
+    lf = codegen.LaneFunction.make(f, n, shared=[1])
+    if lf is None:
+        pytest.skip("no C compiler")
+    assert lf.lanes == (8 if n == 10 else 2)
+    rng = np.random.default_rng(n)
+    X = rng.normal(size=(n, 3)) * 3
+    X[1, 0], X[2, 1], X[-1, 0] = np.nan, X[2, 0], -0.0        # fmax/fmin with NaN, a == b, fabs(-0)
+    c = np.array([0.0, -2.5])
+    out = lf(X, c)
+    assert [o.shape for o in out] == [(n, f.nnz_out(i)) for i in range(f.n_out())]
+    for k in range(n):
+        want = [np.asarray(o.nonzeros()) for o in f.call([X[k], c])]
+        for got, w in zip(out, want):
+            np.testing.assert_array_equal(got[k], w)
+    with pytest.raises(ValueError, match=f"needs {3 * n} values, got 6"):
+        lf(X[:2], c)
+
+
+def test_a_function_the_lanes_lack_goes_to_casadis_map(tmp_path, monkeypatch):
+    monkeypatch.setenv("HOVERFORM_CACHE", str(tmp_path))
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("lane_lacks", [x], [ca.sign(x[0]) * x[1]])     # OP_SIGN: no lanes
+    with pytest.raises(codegen.Unsupported):
+        codegen.lanes_source(f, 4)
+    g = codegen.batched(f, 5)
+    assert isinstance(g, codegen.MappedFunction)
+    X = np.array([[1, 1], [1, -1], [-1, 1], [2, 3], [0, 1.0]])
+    np.testing.assert_array_equal(g(X)[0][:, 0], [1, -1, -1, 3, 0])
+    mx = ca.MX.sym("x", 2)
+    assert isinstance(codegen.batched(ca.Function("mx_fn", [mx], [2 * mx]), 5), codegen.MappedFunction)

@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from .. import codegen, threads
+from .. import codegen
 from ..errors import ConfigError
 
 #: options of the CasADi conic plug-ins (quiet, and a failed QP reported, not raised)
@@ -96,9 +96,9 @@ class QpBackend(ABC):
 
 
 class EqualityStep:
-    """Every block's QP under its equalities alone, by one compiled function mapped over the
-    blocks (on the library's threads when there are many): per block (dz, viol), the minimiser
-    and its largest violation of any bound, inequality or equality.
+    """Every block's QP under its equalities alone, by one compiled function on all blocks (eight
+    at a time in SIMD lanes, ``codegen.batched``): per block (dz, viol), the minimiser and its
+    largest violation of any bound, inequality or equality.
 
     Equalities on one variable each (the initial state: dz_c = b / J_rc) fix it; on the free
     variables f the QP left, min 1/2 dz_f' H_ff dz_f + g' dz_f s.t. A dz_f = b' (A = J_eq,f;
@@ -108,10 +108,10 @@ class EqualityStep:
     The function reads only J's structural nonzeros, and H by W and H_fF as inputs, so one
     compiled library serves every weighting of one problem structure. Its length grows as the
     cube of the equalities (N = 7 collocation points: 20 000 instructions, compiled in ~10 s;
-    N = 11: 75 000, ~18 s, 109 us a block against 487 for daqp.solve): past MAX_ROWS rows the
-    compile alone would take minutes, and :meth:`make` gives None (DAQP on every block)."""
+    N = 11: 75 000, ~25 s, 93 us a block against 674 for daqp.solve, 4 blocks in lanes): past
+    MAX_ROWS rows the compile alone would take minutes, and :meth:`make` gives None (DAQP on
+    every block)."""
 
-    BAND = 64          # blocks of a piece at least, for the pieces to go on threads
     MAX_ROWS = 64      # equality rows left after the elimination (N = 13: 60 rows, 122 000 instructions)
 
     @classmethod
@@ -139,13 +139,7 @@ class EqualityStep:
         self.H_fF = H[np.ix_(self.free, self.fix_cols)]
         if len(self.rest) > self.MAX_ROWS:
             raise _TooLong(len(self.rest))
-        fn = self._function(J, eq)
-        k = 2 * threads.THREADS if threads.THREADS > 1 and n >= 2 * threads.THREADS * self.BAND else 1
-        self.m = -(-n // k)                      # blocks a piece; the last one overlaps the one before
-        k = -(-n // self.m)
-        mapped = fn.map(f"{fn.name()}_{self.m}", "serial", self.m, [4, 5], [])    # W, H_fF: one for all
-        first = codegen.function(mapped, compile, opt="-O1")      # a long function: -O2 compiles longer, no faster
-        self.pieces = [first] + [first.copy() for _ in range(k - 1)]
+        self.fn = codegen.batched(self._function(J, eq), n, shared=(4, 5), compile=compile, opt="-O1")
         self.consts = (np.array(self.W.nonzeros()), self.H_fF.T.ravel())   # column-major
 
     def _function(self, J_sp: ca.Sparsity, eq: np.ndarray) -> ca.Function:
@@ -176,19 +170,8 @@ class EqualityStep:
 
     def __call__(self, q, J, bl, bu) -> tuple[np.ndarray, np.ndarray]:
         """(dz (n, nz), viol (n,)) for the blocks' QPs (q (n, nz), J's nonzeros (n, nnz), bl, bu; +-inf allowed)."""
-        if len(self.pieces) == 1:
-            return self._piece(0, q, J, bl, bu)
-        out = threads.each(lambda k: self._piece(k, q, J, bl, bu), len(self.pieces))
-        return np.concatenate([dz for dz, _ in out]), np.concatenate([v for _, v in out])
-
-    def _piece(self, k: int, *data) -> tuple[np.ndarray, np.ndarray]:
-        """Piece k's m blocks (views, no copy); the last piece ends at the last block, so it
-        overlaps the one before, whose blocks it gives again (dropped here)."""
-        m = self.m
-        lo = min(k * m, len(data[0]) - m)
-        dz, viol = self.pieces[k](*(a[lo:lo + m] for a in data), *self.consts)
-        again = k * m - lo
-        return dz.reshape(m, -1)[again:].copy(), viol[again:].copy()
+        dz, viol = self.fn(q, J, bl, bu, *self.consts)
+        return dz, viol[:, 0]
 
 
 class _TooLong(Exception):

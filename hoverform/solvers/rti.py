@@ -104,7 +104,7 @@ class RealTimeIteration(Solver):
         H = H + REGULARISATION * ca.DM.eye(self.nz)
         self.H = H.full() if self.nz <= MAX_DENSE else None      # for the plan's cost
         self.H_sparse = None if self.H is not None else H
-        self.lin = codegen.function(lin.map(n) if n > 1 else lin, o.codegen)
+        self.lin = codegen.batched(lin, n, compile=o.codegen)
         eq = np.asarray(lbg) == np.asarray(ubg)
         if self.assemble:       # [dz of every block; J dz of every block], H and J block-diagonal
             self.lo, self.hi = np.r_[np.tile(lbz, n), np.tile(lbg, n)], np.r_[np.tile(ubz, n), np.tile(ubg, n)]
@@ -116,9 +116,8 @@ class RealTimeIteration(Solver):
 
     def linearise(self, X: np.ndarray, P: np.ndarray):
         """Per block: g (n, ng), J's nonzeros (n, nnz) in CasADi's order, grad (n, nz), f (n,)."""
-        n = self.n
-        g, J, grad, f = self.lin(X, P)     # C-order (n, nz) = CasADi's column-major (nz, n)
-        return g.reshape(n, -1), J.reshape(n, -1), grad.reshape(n, -1), f.reshape(n)
+        g, J, grad, f = self.lin(X, P)
+        return g, J, grad, f.reshape(self.n)
 
     def qp_at(self, X: np.ndarray, P: np.ndarray):
         """The blocks' QPs at the guess X (n, nz) and parameters P (n, np): (q, J, bl, bu) in
