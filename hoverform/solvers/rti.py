@@ -3,14 +3,16 @@
 At the guess z (the shifted previous plan) every block of the NLP
 (``NLP.blocks``: the spatial OCP is one block per craft; an NLP without blocks,
 like the coupled time-domain OCP, is one block) is linearised by one call of a
-compiled C function mapped over the blocks,
+compiled C function on all blocks (``codegen.batched``),
 
     min_dz  1/2 dz' H dz + grad f(z)' dz
     s.t.    lbz - z <= dz <= ubz - z,   lbg - g(z) <= J(z) dz <= ubg - g(z),
 
 with H the cost's Hessian (constant: the cost is a sum of squares of residuals
 linear in the variables, the Gauss-Newton choice) + REGULARISATION I, and z + dz
-is the plan; its cost is the QP model's, exact for this quadratic cost. A back
+is the plan; its cost is the QP model's, exact for this quadratic cost. The
+linearisation gives the QP's data in the back end's form (its bounds too), and
+the cost is one more compiled function on the blocks. A back
 end that solves the whole NLP as one QP (osqp, qpsolvers, cvxpy) gets the
 blocks' QPs assembled into one (block-diagonal H and J). The
 first call iterates (``init_iter`` QPs from the cold guess: a plain SQP) so that
@@ -99,46 +101,42 @@ class RealTimeIteration(Solver):
         self.n, self.nz, self.np_, self.ng = n, z.numel(), p.numel(), g.numel()
         J = ca.jacobian(g, z)
         self.J_sp = J.sparsity()
-        lin = ca.Function("rti_lin", [z, p], [g, J, ca.gradient(f, z), f])
         H = ca.Function("H", [z, p], [ca.hessian(f, z)[0]])(np.zeros(self.nz), np.zeros(self.np_))
         H = H + REGULARISATION * ca.DM.eye(self.nz)
-        self.H = H.full() if self.nz <= MAX_DENSE else None      # for the plan's cost
-        self.H_sparse = None if self.H is not None else H
-        self.lin = codegen.batched(lin, n, compile=o.codegen)
+        # the QP's data in the back end's form, per block: bounds on [dz; J dz] with lo, hi shared
+        lo, hi = ca.SX.sym("lo", self.nz + self.ng), ca.SX.sym("hi", self.nz + self.ng)
+        at = ca.vertcat(z, g)
+        lin = ca.Function("rti_lin", [z, p, lo, hi], [J, ca.gradient(f, z), f, lo - at, hi - at])
+        self.lin = codegen.batched(lin, n, shared=(2, 3), compile=o.codegen)
+        # the plan's cost from the QP model, per block: f + grad'dz + 1/2 dz'H dz (H's nonzeros shared)
+        f0, grad, dz = ca.SX.sym("f"), ca.SX.sym("grad", self.nz), ca.SX.sym("dz", self.nz)
+        Hs = ca.SX.sym("H", H.sparsity())
+        cost = ca.Function("rti_cost", [f0, grad, dz, Hs], [f0 + ca.dot(grad, dz) + 0.5 * ca.bilin(Hs, dz, dz)])
+        self.cost, self.H_nz = codegen.batched(cost, n, shared=(3,), compile=o.codegen), np.array(H.nonzeros())
+        self.lo, self.hi = np.r_[lbz, lbg], np.r_[ubz, ubg]
         eq = np.asarray(lbg) == np.asarray(ubg)
         if self.assemble:       # [dz of every block; J dz of every block], H and J block-diagonal
-            self.lo, self.hi = np.r_[np.tile(lbz, n), np.tile(lbg, n)], np.r_[np.tile(ubz, n), np.tile(ubg, n)]
             self.qp.setup(ca.diagcat(*[H] * n), ca.diagcat(*[ca.DM(self.J_sp, 1.0)] * n).sparsity(), np.tile(eq, n), 1)
         else:
-            self.lo, self.hi = np.r_[lbz, lbg], np.r_[ubz, ubg]
             self.qp.setup(H, self.J_sp, eq, n)
         self.started = False
 
-    def linearise(self, X: np.ndarray, P: np.ndarray):
-        """Per block: g (n, ng), J's nonzeros (n, nnz) in CasADi's order, grad (n, nz), f (n,)."""
-        g, J, grad, f = self.lin(X, P)
-        return g, J, grad, f.reshape(self.n)
-
     def qp_at(self, X: np.ndarray, P: np.ndarray):
-        """The blocks' QPs at the guess X (n, nz) and parameters P (n, np): (q, J, bl, bu) in
-        the back end's form (bounds on [dz; J dz], unclipped; assembled into one QP for a
+        """The blocks' QPs at the guess X (n, nz) and parameters P (n, np): (q, J's nonzeros, bl, bu)
+        in the back end's form (bounds on [dz; J dz], unclipped; assembled into one QP for a
         whole-QP back end) and the cost f (n,), per block."""
-        g, J, grad, f = self.linearise(X, P)
-        if self.assemble:       # one QP; J's nonzeros are the blocks' one after the other (column-major)
-            at = np.r_[X.ravel(), g.ravel()][None, :]
-            return grad.reshape(1, -1), J.reshape(1, -1), self.lo[None, :] - at, self.hi[None, :] - at, f
-        at = np.concatenate([X, g], axis=1)
-        return grad, J, self.lo[None, :] - at, self.hi[None, :] - at, f
+        J, grad, f, bl, bu = self.lin(X, P, self.lo, self.hi)
+        if self.assemble:       # one QP: every block's dz, then every block's J dz; J's nonzeros block by block
+            nz = self.nz
+            bl, bu = (np.r_[b[:, :nz].ravel(), b[:, nz:].ravel()][None, :] for b in (bl, bu))
+            return grad.reshape(1, -1), J.reshape(1, -1), bl, bu, f.reshape(self.n)
+        return grad, J, bl, bu, f.reshape(self.n)
 
     def model_cost(self, f, grad, dz) -> float:
-        """f(z + dz) from the QP model: f + grad'dz + 1/2 dz'H dz (exact for a quadratic cost);
-        f per block, grad and dz per block or assembled."""
-        grad, dz = grad.reshape(len(f), -1), dz.reshape(len(f), -1)
-        if self.H is not None:
-            quad = np.sum((dz @ self.H) * dz, axis=1)     # a BLAS product: einsum's loop is 30x slower at 1024 blocks
-        else:
-            quad = np.array([float(ca.bilin(self.H_sparse, dz[0], dz[0]))])
-        return float(np.sum(f + np.sum(grad * dz, axis=1) + 0.5 * quad))
+        """f(z + dz) from the QP model, summed over the blocks: f + grad'dz + 1/2 dz'H dz (exact for
+        a quadratic cost); f per block, grad and dz per block or assembled."""
+        n = len(f)
+        return float(np.sum(self.cost(f, grad.reshape(n, -1), dz.reshape(n, -1), self.H_nz)[0]))
 
     def solve(self, p, x0) -> SolveResult:
         """One QP per block; the first call iterates (``init_iter`` QPs) to a solution."""
