@@ -30,6 +30,7 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from .checks import check_choice, check_int, check_real
@@ -40,6 +41,7 @@ FAMILIES = ("lgl", "cgl", "lgr", "lg", "radau")
 INITIAL_NOT_COLLOCATED = ("lg", "radau")
 MIN_POINTS, MAX_POINTS = 2, 40
 MANY_POINTS = 512      # interpolation_matrix: from here on its products are built node by node (faster)
+MAX_SHIFT_POINTS = 12  # interpolation_function compiled up to here (N^3 instructions: N = 12, 6 400)
 _NEWTON_MAX_ITER = 100
 
 
@@ -258,6 +260,28 @@ class Collocation:
         rows = hit.any(axis=1)
         B[rows] = hit[rows].astype(float)
         return B
+
+
+    def interpolation_function(self, *widths: int) -> ca.Function:
+        """SX function (tau_new (N,), Z_1 (w_1, N), ...) -> (Z_1 B', ...), B = interpolation_matrix(tau_new)
+        with the same products in the same order (a point on a node gets that node's values exactly):
+        each Z's column j holds w values at node j, so Z B' holds them at the N points tau_new."""
+        lam, others = self._barycentric
+        n, tau = self.n, self.tau.tolist()
+        t = ca.SX.sym("tau_new", n)
+        B = ca.SX(n, n)
+        for i in range(n):
+            d = [t[i] - tau[k] for k in range(n)]
+            hit = d[0] == 0
+            for k in range(1, n):
+                hit = ca.logic_or(hit, d[k] == 0)
+            for j in range(n):
+                prod = d[others[j][0]]
+                for k in others[j][1:]:
+                    prod = prod * d[k]
+                B[i, j] = ca.if_else(hit, d[j] == 0, lam[j] * prod)
+        Z = [ca.SX.sym(f"Z{m}", w, n) for m, w in enumerate(widths)]
+        return ca.Function("interpolation", [t, *Z], [ca.mtimes(z, B.T) for z in Z])
 
 
 @functools.lru_cache(maxsize=None)

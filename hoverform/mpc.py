@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import codegen
+from .collocation import MAX_SHIFT_POINTS
 from .config import MpcConfig, SolverConfig
 from .ocp.spatial import SpatialOCP
 from .ocp.temporal import TemporalOCP
@@ -80,9 +82,13 @@ class _MPC:
         self.max_failures = max_failures
         self.time_cap = solver.cfg.time_cap
         self.failures = 0
-        self.prev = None            # (t0 or s0 per craft, node states, node inputs)
+        self.prev = None            # (t0 or s0 per craft, the plan (n, N, per node: states, inputs))
         self.rescue = None          # full-NLP solver of the same OCP, for a failed RTI step
         solver.build(ocp.nlp)
+        N = ocp.N                   # the warm start's interpolation, compiled on all craft where N is small
+        per_node = ocp.nlp.x.numel() // (ocp.n_craft * N)
+        self.interpolate = (codegen.batched(ocp.coll.interpolation_function(per_node), self.n_craft)
+                            if N <= MAX_SHIFT_POINTS else None)
 
     def _finish(self, res, t_params, node_pos, fallback, state) -> Plan:
         t1 = time.perf_counter()
@@ -91,8 +97,9 @@ class _MPC:
         ok = res.success and res.finite
         result = UNCONVERGED if res.limit else CONVERGED if ok else FAILED
         if ok:
-            xs, Us = self.unpack(res.x)
-            self.prev = (node_pos[:, 0].copy(), xs, Us)
+            Z = np.asarray(res.x).reshape(self.n_craft, self.ocp.N, -1)
+            xs, Us = self.unpack(Z)
+            self.prev = (node_pos[:, 0].copy(), Z)
             self.failures = 0
             mode, inputs = SOLVED, Us[:, 0, :].copy()
         else:
@@ -158,14 +165,17 @@ class _MPC:
                          np.clip(U[:, 1], -self.vp.tau2_max, self.vp.tau2_max)], axis=1)
 
     def _shifted(self, node_pos: np.ndarray, span: float):
-        """Previous solution re-evaluated on the new nodes (held beyond its end)."""
+        """Previous solution re-evaluated on the new nodes (held beyond its end): (states, inputs)."""
         if self.prev is None:
             return None
-        p0, xs, Us = self.prev
+        p0, Z = self.prev
         tau_new = np.clip(2.0 * (node_pos - p0[:, None]) / span - 1.0, -1.0, 1.0)
-        N = self.ocp.N
-        L = self.ocp.coll.interpolation_matrix(tau_new.ravel()).reshape(-1, N, N)   # (n, N, N)
-        return L @ xs, L @ Us
+        if self.interpolate is not None and np.isfinite(tau_new).all():
+            Z = self.interpolate(tau_new, Z)[0].reshape(Z.shape)
+        else:       # interpolation_matrix also names a non-finite tau_new
+            N = self.ocp.N
+            Z = self.ocp.coll.interpolation_matrix(tau_new.ravel()).reshape(-1, N, N) @ Z    # (n, N, N) @ (n, N, nz)
+        return self.unpack(Z)
 
 
 class SpatialMPC(_MPC):

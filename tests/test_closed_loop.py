@@ -184,3 +184,29 @@ def test_a_hard_sideways_push_goes_off_not_failed():
 def test_an_iteration_limit_is_unconverged_not_a_failure():
     s = hoverform.run(RunConfig(solver=SolverConfig(name="sqp", max_iter=1), max_steps=8)).summary
     assert s["solver_unconverged"] > 0 and s["solver_failures"] == 0
+
+
+def test_the_compiled_warm_start_is_the_interpolated_plan():
+    """The shifted guess on all craft at once (compiled, ``_MPC.interpolate``) is the previous plan
+    interpolated by interpolation_matrix, to rounding; a non-finite node is named, not shifted."""
+    from hoverform.errors import ArgumentError
+    from hoverform.loop import ClosedLoop
+    from hoverform.plant import Plant
+    from hoverform.run import build, initial_state
+
+    cfg = RunConfig(solver=SolverConfig(name="rti_daqp"), max_steps=5)
+    su = build(cfg)
+    ClosedLoop(su, Plant(cfg.plant.vehicle(cfg.vehicle), initial_state(su), cfg.plant.substeps, 0.0, 0)).run()
+    mpc = su.controller
+    assert mpc.interpolate is not None and mpc.prev is not None
+    H, tau = cfg.mpc.horizon, mpc.ocp.coll.tau
+    nodes = mpc.prev[0][:, None] + 0.07 + (tau + 1.0) * H / 2.0
+    xs, Us = mpc._shifted(nodes, H)
+    fast, mpc.interpolate = mpc.interpolate, None
+    xs0, Us0 = mpc._shifted(nodes, H)
+    np.testing.assert_allclose(xs, xs0, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(Us, Us0, rtol=1e-13, atol=1e-13)
+    mpc.interpolate = fast
+    nodes[1, 2] = np.nan
+    with pytest.raises(ArgumentError, match="tau_new"):
+        mpc._shifted(nodes, H)

@@ -273,6 +273,19 @@ def test_interpolation_shift_warm_start():
     np.testing.assert_allclose(c.interpolation_matrix(t_new) @ f(s), f(s + ds), atol=1e-5)
 
 
+@pytest.mark.parametrize("family,n", [(f, n) for f in FAMILIES for n in (3, 7)] + [("cgl", 12)])
+def test_the_interpolation_function_is_the_interpolation_matrix(family, n):
+    """Its basis is interpolation_matrix's bit for bit (points on nodes, outside [-1, 1], inside),
+    and Z B' holds each row of Z at the new points."""
+    c = collocation(family, n)
+    f = c.interpolation_function(n, 2)
+    t = np.r_[c.tau[:2], c.tau[:-2] + 0.03, 1.4, -1.2][:n]
+    basis, _ = f(t, np.eye(n), np.zeros((2, n)))
+    np.testing.assert_array_equal(np.asarray(basis), c.interpolation_matrix(t).T)
+    Z = np.random.default_rng(n).normal(size=(2, n))
+    np.testing.assert_allclose(np.asarray(f(t, np.eye(n), Z)[1]), Z @ c.interpolation_matrix(t).T, rtol=0, atol=1e-12)
+
+
 def test_interpolation_high_n_inside_interval():
     c = collocation("cgl", 40)
     t = np.linspace(-1, 1, 101)
