@@ -291,13 +291,22 @@ class LaneFunction:
         for i, a in enumerate(keep):
             if a.size != self._sizes[i]:
                 raise ValueError(f"input {i} of {self.fn.name()} needs {self._sizes[i]} values, got {a.size}")
-            self._arg[i] = a.ctypes.data
+            self._arg[i] = _address(a)
         out = [np.empty((self.n, m)) for m in self._nout]
         for i, o in enumerate(out):
-            self._res[i] = o.ctypes.data
+            self._res[i] = _address(o)
         if self._f(self._arg, self._res, self.n):     # n >= lanes by make(): only malloc can fail
             raise RuntimeError(f"{self.fn.name()} failed (no memory for its work array)")
         return out
+
+
+def _address(a: np.ndarray) -> int:
+    """The address of a contiguous array's data: 0.7 us through ctypes' buffer view, where
+    ``a.ctypes.data`` (and ``__array_interface__``) take 2-5 us; that for a read-only array."""
+    try:
+        return ctypes.addressof(ctypes.c_double.from_buffer(a))
+    except (TypeError, ValueError):      # read-only, or empty
+        return a.ctypes.data
 
 
 class MappedFunction:
