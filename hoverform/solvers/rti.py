@@ -106,7 +106,8 @@ class RealTimeIteration(Solver):
         # the QP's data in the back end's form, per block: bounds on [dz; J dz] with lo, hi shared
         lo, hi = ca.SX.sym("lo", self.nz + self.ng), ca.SX.sym("hi", self.nz + self.ng)
         at = ca.vertcat(z, g)
-        lin = ca.Function("rti_lin", [z, p, lo, hi], [J, ca.gradient(f, z), f, lo - at, hi - at])
+        lin = ca.Function("rti_lin", [z, p, lo, hi], [J, ca.gradient(f, z), f, lo - at, hi - at],
+                          {"cse": True})     # the model's sin and cos once each: 52 -> 14 a block
         self.lin = codegen.batched(lin, n, shared=(2, 3), compile=o.codegen)
         # the plan's cost from the QP model, per block: f + grad'dz + 1/2 dz'H dz (H's nonzeros shared)
         f0, grad, dz = ca.SX.sym("f"), ca.SX.sym("grad", self.nz), ca.SX.sym("dz", self.nz)
