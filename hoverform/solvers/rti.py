@@ -45,7 +45,7 @@ class RtiOptions(Options):
     """The iteration's options, then each QP back end's own (read by that back end only)."""
 
     qp: str | None = None         # the QP back end (hoverform.solvers.qp.BACKENDS); None: the plug-in's
-    codegen: bool = True          # compile the linearisation to C (cached; falls back without a compiler)
+    codegen: bool = True          # linearisation, model cost, equality step compiled (cached; else the VM)
     init_iter: int = 30           # QPs of the first (untimed) plan, from the cold guess
     blocks: bool = True           # false: the whole NLP as one QP
     daqp: dict = field(default_factory=dict)         # daqp: DAQP settings, e.g. primal_tol
