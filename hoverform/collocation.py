@@ -261,7 +261,6 @@ class Collocation:
         B[rows] = hit[rows].astype(float)
         return B
 
-
     def interpolation_function(self, *widths: int) -> ca.Function:
         """SX function (tau_new (N,), Z_1 (w_1, N), ...) -> (Z_1 B', ...), B = interpolation_matrix(tau_new)
         with the same products in the same order (a point on a node gets that node's values exactly):

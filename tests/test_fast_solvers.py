@@ -355,6 +355,7 @@ def test_the_lanes_give_the_vms_bits_block_by_block(tmp_path, monkeypatch, n):
     rng = np.random.default_rng(n)
     X = rng.normal(size=(n, 3)) * 3
     X[1, 0], X[2, 1], X[-1, 0] = np.nan, X[2, 0], -0.0        # fmax/fmin with NaN, a == b, fabs(-0)
+    X[-2, :2], X[-3, :2] = (0.0, -0.0), (-0.0, 0.0)            # fmax/fmin of +0 and -0: the VM keeps the first
     c = np.array([0.0, -2.5])
     out = lf(X, c)
     assert [o.shape for o in out] == [(n, f.nnz_out(i)) for i in range(f.n_out())]
@@ -362,6 +363,8 @@ def test_the_lanes_give_the_vms_bits_block_by_block(tmp_path, monkeypatch, n):
         want = [np.asarray(o.nonzeros()) for o in f.call([X[k], c])]
         for got, w in zip(out, want):
             np.testing.assert_array_equal(got[k], w)
+            num = ~np.isnan(w)                    # a NaN's sign bit carries nothing
+            np.testing.assert_array_equal(np.signbit(got[k][num]), np.signbit(w[num]))     # -0.0 == 0.0 above
     with pytest.raises(ValueError, match=f"needs {3 * n} values, got 6"):
         lf(X[:2], c)
 
