@@ -107,11 +107,7 @@ class CFunction:
     """
 
     def __init__(self, fn: ca.Function, lib: Path):
-        import ctypes
-
-        import numpy as np
-
-        self.fn, self.lib, self._np = fn, lib, np
+        self.fn, self.lib = fn, lib
         self._f = getattr(ctypes.CDLL(str(lib)), fn.name())
         ptr = ctypes.c_void_p
         self._f.restype, self._f.argtypes = ctypes.c_int, [ptr, ptr, ptr, ptr, ctypes.c_int]
@@ -128,20 +124,16 @@ class CFunction:
                       self._w.ctypes.data, 0)
 
     def __call__(self, *inputs):
-        np, arg, keep = self._np, self._arg, self._keep
+        arg, keep = self._arg, self._keep
         for i, x in enumerate(inputs):
             a = np.ascontiguousarray(x, dtype=float).ravel(order="K")
             if a.size != self._sizes[i]:
                 raise ValueError(f"input {i} of {self.fn.name()} needs {self._sizes[i]} values, got {a.size}")
             keep[i] = a
-            arg[i] = a.__array_interface__["data"][0]
+            arg[i] = _address(a)
         if self._f(*self._call):
             raise RuntimeError(f"{self.fn.name()} failed")
         return self.out
-
-    def copy(self) -> "CFunction":
-        """The same compiled function with buffers of its own (one per thread that calls it)."""
-        return CFunction(self.fn, self.lib)
 
 
 class VMFunction:
@@ -151,13 +143,8 @@ class VMFunction:
         self.fn = fn
 
     def __call__(self, *inputs):
-        import numpy as np
-
         args = [ca.DM(self.fn.sparsity_in(i), np.asarray(x, float).ravel()) for i, x in enumerate(inputs)]
         return [np.asarray(o.nonzeros()) for o in self.fn.call(args)]
-
-    def copy(self) -> "VMFunction":
-        return self
 
 
 def cfunction(fn: ca.Function, opt: str = OPT) -> "CFunction | None":
