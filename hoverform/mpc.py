@@ -85,10 +85,12 @@ class _MPC:
         self.prev = None            # (t0 or s0 per craft, the plan (n, N, per node: states, inputs))
         self.rescue = None          # full-NLP solver of the same OCP, for a failed RTI step
         solver.build(ocp.nlp)
-        N = ocp.N                   # the warm start's interpolation, compiled on all craft where N is small
+        # the warm start's interpolation compiled on all craft, where the solver compiles its own
+        # functions (the real-time iterations' ``codegen``) and N is small; else NumPy's
+        N, compiled = ocp.N, getattr(solver.options, "codegen", False)
         per_node = ocp.nlp.x.numel() // (ocp.n_craft * N)
         self.interpolate = (codegen.batched(ocp.coll.interpolation_function(per_node), self.n_craft)
-                            if N <= MAX_SHIFT_POINTS else None)
+                            if compiled and N <= MAX_SHIFT_POINTS else None)
 
     def _finish(self, res, t_params, node_pos, fallback, state) -> Plan:
         t1 = time.perf_counter()
