@@ -65,27 +65,39 @@ def library(fn: ca.Function, opt: str = OPT) -> Path | None:
     return _compile(fn.name(), source(fn), (opt, *FLAGS))
 
 
-def _compile(name: str, src: str, flags: tuple[str, ...], fallback: str = "the CasADi virtual machine") -> Path | None:
+def _compile(name: str, src: str, flags: tuple[str, ...], fallback: str = "the CasADi virtual machine",
+             wait: bool = True) -> Path | None:
     """The shared library of C source ``src`` (cached by the hash of the source, flags, compiler
-    and CPU), or None (warned once) without a compiler or where compiling fails."""
+    and CPU), or None (warned once) without a compiler or where compiling fails. With ``wait``
+    false the compiler is only started (in its own process; None): the next call for the same
+    library waits for it."""
     cc = compiler()
     if cc is None:
         _warn("no C compiler found", fallback)
         return None
     digest = hashlib.sha256((src + " ".join(flags) + cc + _cpu()).encode()).hexdigest()[:20]
     lib = cache_dir() / f"{name}_{digest}.so"
-    if not lib.exists():
+    if lib.exists() and lib not in _started:
+        return lib
+    if lib not in _started:
         lib.parent.mkdir(parents=True, exist_ok=True)
-        c_file = lib.with_suffix(".c")
+        c_file, tmp_lib = lib.with_suffix(".c"), lib.with_suffix(f".{os.getpid()}.tmp.so")
         c_file.write_text(src)
-        tmp_lib = lib.with_suffix(f".{os.getpid()}.tmp.so")
-        proc = subprocess.run([cc, *flags, str(c_file), "-o", str(tmp_lib), "-lm"], capture_output=True, text=True)
-        if proc.returncode != 0:
-            last = proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else proc.returncode
-            _warn(f"compiling {c_file.name} failed: {last}", fallback)
-            return None
-        os.replace(tmp_lib, lib)          # atomic: concurrent jobs never load a half-written library
+        _started[lib] = (subprocess.Popen([cc, *flags, str(c_file), "-o", str(tmp_lib), "-lm"], text=True,
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE), tmp_lib)
+    if not wait:
+        return None
+    proc, tmp_lib = _started.pop(lib)
+    _, err = proc.communicate()
+    if proc.returncode != 0:
+        last = err.strip().splitlines()[-1] if err.strip() else proc.returncode
+        _warn(f"compiling {lib.with_suffix('.c').name} failed: {last}", fallback)
+        return None
+    os.replace(tmp_lib, lib)          # atomic: concurrent jobs never load a half-written library
     return lib
+
+
+_started: dict = {}     # library -> (its compiler's process, the file it writes): compiles not yet waited for
 
 
 def _cpu() -> str:
@@ -263,14 +275,15 @@ class LaneFunction:
         self._res = (ctypes.c_void_p * fn.n_out())()
 
     @classmethod
-    def make(cls, fn: ca.Function, n: int, shared=()) -> "LaneFunction | None":
-        """``fn`` on n blocks in lanes, or None where it has no lanes (Unsupported) or fails to compile."""
+    def make(cls, fn: ca.Function, n: int, shared=(), wait: bool = True) -> "LaneFunction | None":
+        """``fn`` on n blocks in lanes, or None where it has no lanes (Unsupported) or fails to
+        compile; with ``wait`` false, None after starting its compiler (``prepare``)."""
         lanes = min(LANES, 1 << int(math.log2(n)))
         try:
             src = lanes_source(fn, lanes, shared)
         except Unsupported:
             return None
-        lib = _compile(f"{fn.name()}_lanes{lanes}", src, LANE_FLAGS, fallback="CasADi's map")
+        lib = _compile(f"{fn.name()}_lanes{lanes}", src, LANE_FLAGS, fallback="CasADi's map", wait=wait)
         return None if lib is None else cls(fn, n, lib, lanes, shared)
 
     def __call__(self, *inputs) -> list[np.ndarray]:
@@ -306,6 +319,13 @@ class MappedFunction:
 
     def __call__(self, *inputs) -> list[np.ndarray]:
         return [np.reshape(o, (self.n, -1)).copy() for o in self.call(*inputs)]
+
+
+def prepare(fn: ca.Function, n: int, shared=(), compile: bool = True) -> None:
+    """Start compiling what ``batched(fn, n, shared)`` needs, in the background: compiles started
+    before other work (another function's compile) run beside it on another core."""
+    if compile and n >= 2 and compiler() is not None:
+        LaneFunction.make(fn, n, shared, wait=False)
 
 
 def batched(fn: ca.Function, n: int, shared=(), compile: bool = True, opt: str = OPT):

@@ -84,13 +84,16 @@ class _MPC:
         self.failures = 0
         self.prev = None            # (t0 or s0 per craft, the plan (n, N, per node: states, inputs))
         self.rescue = None          # full-NLP solver of the same OCP, for a failed RTI step
-        solver.build(ocp.nlp)
-        # the warm start's interpolation compiled on all craft, where the solver compiles its own
-        # functions (the real-time iterations' ``codegen``) and N is small; else NumPy's
-        N, compiled = ocp.N, getattr(solver.options, "codegen", False)
+        # the warm start's interpolation compiled on all craft (beside the solver's own functions),
+        # where the solver compiles those (the real-time iterations' ``codegen``) and N is small
+        N = ocp.N
         per_node = ocp.nlp.x.numel() // (ocp.n_craft * N)
-        self.interpolate = (codegen.batched(ocp.coll.interpolation_function(per_node), self.n_craft)
-                            if compiled and N <= MAX_SHIFT_POINTS else None)
+        interp = (ocp.coll.interpolation_function(per_node)
+                  if getattr(solver.options, "codegen", False) and N <= MAX_SHIFT_POINTS else None)
+        if interp is not None:
+            codegen.prepare(interp, self.n_craft)
+        solver.build(ocp.nlp)
+        self.interpolate = codegen.batched(interp, self.n_craft) if interp is not None else None
 
     def _finish(self, res, t_params, node_pos, fallback, state) -> Plan:
         t1 = time.perf_counter()

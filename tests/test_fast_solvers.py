@@ -381,3 +381,28 @@ def test_a_function_the_lanes_lack_goes_to_casadis_map(tmp_path, monkeypatch):
     np.testing.assert_array_equal(g(X)[0][:, 0], [1, -1, -1, 3, 0])
     mx = ca.MX.sym("x", 2)
     assert isinstance(codegen.batched(ca.Function("mx_fn", [mx], [2 * mx]), 5), codegen.MappedFunction)
+
+
+def test_a_prepared_compile_is_the_one_batched_waits_for(tmp_path, monkeypatch):
+    """prepare() starts the compiler and returns; batched() then waits for that library (one
+    library, no second compile) and gives what the VM gives. A compiler that fails: a warning,
+    and the same values from CasADi's map."""
+    monkeypatch.setenv("HOVERFORM_CACHE", str(tmp_path))
+    f = _lane_probe()
+    if codegen.compiler() is None:
+        pytest.skip("no C compiler")
+    codegen.prepare(f, 4, shared=[1])
+    assert len(codegen._started) == 1 and not list(tmp_path.glob("lane_probe_lanes4_*.so"))
+    lf = codegen.batched(f, 4, shared=[1])
+    assert isinstance(lf, codegen.LaneFunction) and not codegen._started
+    assert len(list(tmp_path.glob("lane_probe_lanes4_*.so"))) == 1
+    X, c = np.random.default_rng(1).normal(size=(4, 3)), np.array([0.5, 1.0])
+    np.testing.assert_array_equal(lf(X, c)[1][2], np.asarray(f.call([X[2], c])[1].nonzeros()))
+    monkeypatch.setenv("HOVERFORM_CACHE", str(tmp_path / "other"))
+    monkeypatch.setattr(codegen, "compiler", lambda: "false")
+    monkeypatch.setattr(codegen, "_warned", False)
+    codegen.prepare(f, 4, shared=[1])
+    with pytest.warns(RuntimeWarning, match="failed"):
+        g = codegen.batched(f, 4, shared=[1])
+    assert isinstance(g, codegen.MappedFunction) and not codegen._started
+    np.testing.assert_array_equal(g(X, c)[1][2], lf(X, c)[1][2])

@@ -108,18 +108,21 @@ class RealTimeIteration(Solver):
         at = ca.vertcat(z, g)
         lin = ca.Function("rti_lin", [z, p, lo, hi], [J, ca.gradient(f, z), f, lo - at, hi - at],
                           {"cse": True})     # the model's sin and cos once each: 52 -> 14 a block
-        self.lin = codegen.batched(lin, n, shared=(2, 3), compile=o.codegen)
         # the plan's cost from the QP model, per block: f + grad'dz + 1/2 dz'H dz (H's nonzeros shared)
         f0, grad, dz = ca.SX.sym("f"), ca.SX.sym("grad", self.nz), ca.SX.sym("dz", self.nz)
         Hs = ca.SX.sym("H", H.sparsity())
         cost = ca.Function("rti_cost", [f0, grad, dz, Hs], [f0 + ca.dot(grad, dz) + 0.5 * ca.bilin(Hs, dz, dz)])
-        self.cost, self.H_nz = codegen.batched(cost, n, shared=(3,), compile=o.codegen), np.array(H.nonzeros())
+        compiled = [(lin, (2, 3)), (cost, (3,))]
+        for fn, shared in compiled:      # compiled beside the back end's own (the equality step's)
+            codegen.prepare(fn, n, shared, o.codegen)
         self.lo, self.hi = np.r_[lbz, lbg], np.r_[ubz, ubg]
         eq = np.asarray(lbg) == np.asarray(ubg)
         if self.assemble:       # [dz of every block; J dz of every block], H and J block-diagonal
             self.qp.setup(ca.diagcat(*[H] * n), ca.diagcat(*[ca.DM(self.J_sp, 1.0)] * n).sparsity(), np.tile(eq, n), 1)
         else:
             self.qp.setup(H, self.J_sp, eq, n)
+        self.lin, self.cost = (codegen.batched(fn, n, shared, o.codegen) for fn, shared in compiled)
+        self.H_nz = np.array(H.nonzeros())
         self.started = False
 
     def qp_at(self, X: np.ndarray, P: np.ndarray):
