@@ -178,8 +178,8 @@ LANE_FLAGS = ("-O1", "-march=native", "-ffp-contract=off", *FLAGS)    # no fused
 _ARITH = {ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}", ca.OP_DIV: "{0} / {1}",
           ca.OP_NEG: "-{0}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "{0} + {0}", ca.OP_INV: "1.0 / {0}",
           ca.OP_ASSIGN: "{0}", ca.OP_FABS: "ABS({0})",
-          ca.OP_FMAX: "PICK(({0} >= {1}) | ({1} != {1}), {0}, {1})",     # glibc's fmax, fmin: a NaN operand
-          ca.OP_FMIN: "PICK(({0} <= {1}) | ({1} != {1}), {0}, {1})",     # loses; of +0 and -0, the first
+          ca.OP_FMAX: "PICK(({0} >= {1}) | ({1} != {1}), {0}, {1})",     # C's fmax, fmin: a NaN operand
+          ca.OP_FMIN: "PICK(({0} <= {1}) | ({1} != {1}), {0}, {1})",     # loses; of +-0 the first (CasADi 3.8's VM)
           ca.OP_IF_ELSE_ZERO: "PICK({0} != 0.0, {1}, ZERO)",
           ca.OP_LT: "ONE({0} < {1})", ca.OP_LE: "ONE({0} <= {1})", ca.OP_EQ: "ONE({0} == {1})",
           ca.OP_NE: "ONE({0} != {1})", ca.OP_NOT: "ONE({0} == 0.0)",

@@ -355,7 +355,6 @@ def test_the_lanes_give_the_vms_bits_block_by_block(tmp_path, monkeypatch, n):
     rng = np.random.default_rng(n)
     X = rng.normal(size=(n, 3)) * 3
     X[1, 0], X[2, 1], X[-1, 0] = np.nan, X[2, 0], -0.0        # fmax/fmin with NaN, a == b, fabs(-0)
-    X[-2, :2], X[-3, :2] = (0.0, -0.0), (-0.0, 0.0)            # fmax/fmin of +0 and -0: the VM keeps the first
     c = np.array([0.0, -2.5])
     out = lf(X, c)
     assert [o.shape for o in out] == [(n, f.nnz_out(i)) for i in range(f.n_out())]
@@ -365,6 +364,7 @@ def test_the_lanes_give_the_vms_bits_block_by_block(tmp_path, monkeypatch, n):
             np.testing.assert_array_equal(got[k], w)
             num = ~np.isnan(w)                    # a NaN's sign bit carries nothing
             np.testing.assert_array_equal(np.signbit(got[k][num]), np.signbit(w[num]))     # -0.0 == 0.0 above
+    # (fmax and fmin of +0 and -0 are left open by C: CasADi 3.8's VM keeps the first, 3.6's the second)
     with pytest.raises(ValueError, match=f"needs {3 * n} values, got 6"):
         lf(X[:2], c)
 
