@@ -17,6 +17,7 @@ at once, in the lanes of one SIMD vector (GCC's and Clang's vector types;
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import math
 import os
@@ -25,6 +26,7 @@ import subprocess
 import tempfile
 import warnings
 from pathlib import Path
+from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -62,27 +64,29 @@ def source(fn: ca.Function) -> str:
 
 def library(fn: ca.Function, opt: str = OPT) -> Path | None:
     """``fn`` compiled at ``opt`` (cached by the hash of its source), or None (warned) without a compiler."""
-    return _compile(fn.name(), source(fn), (opt, *FLAGS))
+    src = source(fn)
+    return _compile(fn.name(), src, lambda: src, (opt, *FLAGS))
 
 
-def _compile(name: str, src: str, flags: tuple[str, ...], fallback: str = "the CasADi virtual machine",
-             wait: bool = True) -> Path | None:
-    """The shared library of C source ``src`` (cached by the hash of the source, flags, compiler
-    and CPU), or None (warned once) without a compiler or where compiling fails. With ``wait``
-    false the compiler is only started (in its own process; None): the next call for the same
-    library waits for it."""
+def _compile(name: str, key: str, src: Callable[[], str], flags: tuple[str, ...],
+             fallback: str = "the CasADi virtual machine", wait: bool = True) -> Path | None:
+    """The shared library of the C source ``src()``, cached by the hash of ``key`` (which names the
+    source: written only for a library not yet compiled), the flags, the compiler and the CPU; or
+    None (warned once) without a compiler or where compiling fails. With ``wait`` false the
+    compiler is only started (in its own process; None): the next call for the same library
+    waits for it."""
     cc = compiler()
     if cc is None:
         _warn("no C compiler found", fallback)
         return None
-    digest = hashlib.sha256((src + " ".join(flags) + cc + _cpu()).encode()).hexdigest()[:20]
+    digest = hashlib.sha256((key + " ".join(flags) + cc + _cpu()).encode()).hexdigest()[:20]
     lib = cache_dir() / f"{name}_{digest}.so"
-    if lib.exists() and lib not in _started:
-        return lib
     if lib not in _started:
+        if lib.exists():
+            return lib
         lib.parent.mkdir(parents=True, exist_ok=True)
         c_file, tmp_lib = lib.with_suffix(".c"), lib.with_suffix(f".{os.getpid()}.tmp.so")
-        c_file.write_text(src)
+        c_file.write_text(src())
         _started[lib] = (subprocess.Popen([cc, *flags, str(c_file), "-o", str(tmp_lib), "-lm"], text=True,
                                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE), tmp_lib)
     if not wait:
@@ -100,6 +104,7 @@ def _compile(name: str, src: str, flags: tuple[str, ...], fallback: str = "the C
 _started: dict = {}     # library -> (its compiler's process, the file it writes): compiles not yet waited for
 
 
+@functools.cache
 def _cpu() -> str:
     """This CPU's feature flags (a library built with -march=native runs only where they hold)."""
     try:
@@ -196,6 +201,10 @@ _LIBM = {ca.OP_SQRT: "sqrt", ca.OP_SIN: "sin", ca.OP_COS: "cos", ca.OP_TAN: "tan
          ca.OP_POW: "pow", ca.OP_ATAN2: "atan2", ca.OP_FMOD: "fmod", ca.OP_HYPOT: "hypot"}    # lane by lane
 
 
+_OPS = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, *_ARITH, *_LIBM}     # the instructions the lanes have
+_EMITTER = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()     # this module: a changed emitter recompiles
+
+
 class Unsupported(Exception):
     """An instruction the lanes do not have (OP_PRINTME, OP_SIGN...), or a function not of SX."""
 
@@ -279,11 +288,13 @@ class LaneFunction:
         """``fn`` on n blocks in lanes, or None where it has no lanes (Unsupported) or fails to
         compile; with ``wait`` false, None after starting its compiler (``prepare``)."""
         lanes = min(LANES, 1 << int(math.log2(n)))
-        try:
-            src = lanes_source(fn, lanes, shared)
-        except Unsupported:
-            return None
-        lib = _compile(f"{fn.name()}_lanes{lanes}", src, LANE_FLAGS, fallback="CasADi's map", wait=wait)
+        if not fn.is_a("SXFunction") or any(fn.instruction_id(k) not in _OPS for k in range(fn.n_instructions())):
+            return None      # Unsupported (checked without writing the source)
+        # the library is named by fn itself and by this emitter's code, not by the source: a
+        # library compiled before is loaded without writing its 20 000 lines again
+        key = f"{fn.serialize()} {lanes} {sorted(set(shared))} {_EMITTER}"
+        lib = _compile(f"{fn.name()}_lanes{lanes}", key, lambda: lanes_source(fn, lanes, shared), LANE_FLAGS,
+                       fallback="CasADi's map", wait=wait)
         return None if lib is None else cls(fn, n, lib, lanes, shared)
 
     def __call__(self, *inputs) -> list[np.ndarray]:

@@ -369,6 +369,23 @@ def test_the_lanes_give_the_vms_bits_block_by_block(tmp_path, monkeypatch, n):
         lf(X[:2], c)
 
 
+def test_a_compiled_library_is_loaded_without_writing_its_source_again(tmp_path, monkeypatch):
+    """The library is named by the function and the emitter, not by the source: a second make()
+    loads it without calling lanes_source; another function (or lane count) gets its own."""
+    monkeypatch.setenv("HOVERFORM_CACHE", str(tmp_path))
+    f = _lane_probe()
+    if codegen.LaneFunction.make(f, 4, shared=[1]) is None:
+        pytest.skip("no C compiler")
+
+    def unwanted(*_):
+        raise AssertionError("the source was written again")
+    monkeypatch.setattr(codegen, "lanes_source", unwanted)
+    again = codegen.LaneFunction.make(f, 4, shared=[1])
+    assert isinstance(again, codegen.LaneFunction) and len(list(tmp_path.glob("*.so"))) == 1
+    with pytest.raises(AssertionError, match="written again"):
+        codegen.LaneFunction.make(f, 4)         # c no longer shared: another library
+
+
 def test_a_function_the_lanes_lack_goes_to_casadis_map(tmp_path, monkeypatch):
     monkeypatch.setenv("HOVERFORM_CACHE", str(tmp_path))
     x = ca.SX.sym("x", 2)
