@@ -271,8 +271,9 @@ class LaneFunction:
     """An SX function compiled to run on n blocks, ``lanes`` at a time (:func:`lanes_source`).
 
     ``lf(*inputs)``: input i as n rows of its nonzeros ((n, nnz_i), C order; one row for the
-    ``shared`` ones); returns each output as a new (n, nnz_out) array. The same arithmetic as
-    CasADi's VM, lane by lane (no fused multiply-add), so the same bits."""
+    ``shared`` ones); returns each output as a new (n, nnz_out) array (views of one new buffer).
+    The same arithmetic as CasADi's VM, lane by lane (no fused multiply-add), so the same bits.
+    An input that is the very array of the last call (a constant) keeps its address."""
 
     def __init__(self, fn: ca.Function, n: int, lib: Path, lanes: int, shared=()):
         self.fn, self.n, self.lanes, self.shared = fn, n, lanes, set(shared)
@@ -280,8 +281,10 @@ class LaneFunction:
         self._f.restype, self._f.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_longlong]
         self._sizes = [fn.nnz_in(i) * (1 if i in self.shared else n) for i in range(fn.n_in())]
         self._nout = [fn.nnz_out(i) for i in range(fn.n_out())]
+        self._at = np.cumsum([0] + [n * m for m in self._nout]).tolist()    # each output's start in the buffer
         self._arg = (ctypes.c_void_p * fn.n_in())()
         self._res = (ctypes.c_void_p * fn.n_out())()
+        self._last = [None] * fn.n_in()      # the arrays whose addresses _arg holds (where no copy was made)
 
     @classmethod
     def make(cls, fn: ca.Function, n: int, shared=(), wait: bool = True) -> "LaneFunction | None":
@@ -298,17 +301,24 @@ class LaneFunction:
         return None if lib is None else cls(fn, n, lib, lanes, shared)
 
     def __call__(self, *inputs) -> list[np.ndarray]:
-        keep = [np.ascontiguousarray(x, dtype=float) for x in inputs]
-        for i, a in enumerate(keep):
+        last, keep = self._last, []
+        for i, x in enumerate(inputs):
+            if x is last[i]:
+                continue
+            a = np.ascontiguousarray(x, dtype=float)
             if a.size != self._sizes[i]:
                 raise ValueError(f"input {i} of {self.fn.name()} needs {self._sizes[i]} values, got {a.size}")
             self._arg[i] = _address(a)
-        out = [np.empty((self.n, m)) for m in self._nout]
-        for i, o in enumerate(out):
-            self._res[i] = _address(o)
-        if self._f(self._arg, self._res, self.n):     # n >= lanes by make(): only malloc can fail
+            last[i] = x if a is x else None
+            keep.append(a)          # alive until the call is done
+        at, n = self._at, self.n
+        buf = np.empty(at[-1])
+        base = _address(buf)
+        for i in range(len(self._nout)):
+            self._res[i] = base + 8 * at[i]
+        if self._f(self._arg, self._res, n):     # n >= lanes by make(): only malloc can fail
             raise RuntimeError(f"{self.fn.name()} failed (no memory for its work array)")
-        return out
+        return [buf[at[i]:at[i + 1]].reshape(n, m) for i, m in enumerate(self._nout)]
 
 
 def _address(a: np.ndarray) -> int:

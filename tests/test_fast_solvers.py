@@ -289,6 +289,28 @@ def test_the_block_inverse_is_the_inverse_and_as_sparse_as_its_blocks():
         _block_inverse(H)
 
 
+def test_the_linearisations_call_gives_the_equality_step_and_its_cost_as_the_step_alone():
+    """rti_daqp computes the back end's equality step and its model cost in the linearisation's
+    own call: the same dz and violation as the step called on the QPs, bit for bit, and the
+    cost the separate cost function gives; a step in which every block passes the gate uses it."""
+    s, q, J, bl, bu = _daqp_qps(True)
+    ocp, p, x0 = _problem(n_craft=3)
+    X, P = x0.reshape(s.n, -1), np.asarray(p, float).reshape(s.n, -1)
+    lin = s.lin(X, P, *s.consts)
+    assert s.first is s.qp.step and len(lin) == 8
+    dz, viol = s.qp.step(lin[1], lin[0], lin[3], lin[4])
+    np.testing.assert_array_equal(lin[5], dz)
+    np.testing.assert_array_equal(lin[6][:, 0], viol)
+    cost = s.cost(lin[2], lin[1], dz, s.H_nz)[0]
+    np.testing.assert_allclose(lin[7], cost, rtol=1e-14, atol=0)
+    res = s.qp.solve(lin[1], lin[0], lin[3], lin[4], (lin[5], lin[6][:, 0]))
+    assert res.ok and res.first and res.dz is lin[5]
+    s.qp.tol = 1e-15                     # no block passes: DAQP's steps, not the first
+    res = s.qp.solve(lin[1], lin[0], lin[3], lin[4], (lin[5], lin[6][:, 0]))
+    assert res.ok and not res.first and len(s.qp.lam) == s.n
+    np.testing.assert_allclose(res.dz, dz, rtol=0, atol=1e-8)
+
+
 def test_the_equality_step_takes_infinite_bounds_as_their_clipped_stand_ins():
     s, q, J, bl, bu = _daqp_qps(True)
     inf_lo, inf_hi = np.where(bl <= -s.qp.inf, -np.inf, bl), np.where(bu >= s.qp.inf, np.inf, bu)

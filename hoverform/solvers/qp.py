@@ -13,6 +13,9 @@ one sparse QP (assembled from the blocks' linearisations
 where the NLP has blocks: one small compiled function mapped, not the whole
 NLP's). It keeps its own warm start, and reads
 its own keys of the iteration's options (hoverform.solvers.rti.RtiOptions).
+A back end may have a first ``step`` (DAQP's :class:`EqualityStep`): an SX
+function of a block's QP that the iteration computes in the linearisation's
+own compiled call and hands to ``solve`` as ``first``.
 
 :data:`QP_OPTIONS` is the one table of CasADi ``conic`` plug-in options, shared
 by the ``conic`` back end and the ``sqp`` plug-in's QPs.
@@ -21,6 +24,7 @@ by the ``conic`` back end and the ``sqp`` plug-in's QPs.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -69,6 +73,7 @@ class QpResult:
     iterations: int     # the most any block took
     limit: bool = False
     clock: float = float("nan")   # s: the back end's own clocks summed over blocks (DAQP: setup + solve)
+    first: bool = False           # every block's dz is the ``first`` step's, as handed to solve
 
 
 class QpBackend(ABC):
@@ -78,6 +83,7 @@ class QpBackend(ABC):
     dense = True         # each block's QP as dense matrices (a block of at most rti.MAX_DENSE variables)
     per_block = True     # False: the whole NLP as one sparse QP
     inf = 1e20           # what stands for an infinite bound
+    step = None          # a first step the caller may compute with its linearisation (EqualityStep)
 
     def __init__(self, options):
         self.options = options       # RtiOptions
@@ -87,8 +93,9 @@ class QpBackend(ABC):
         """Create the QPs once: the constant Hessian H, J's pattern, the equality rows, n blocks."""
 
     @abstractmethod
-    def solve(self, q: np.ndarray, J: np.ndarray, bl: np.ndarray, bu: np.ndarray) -> QpResult:
-        """Solve the step's n QPs (q (n, nz), J's nonzeros (n, nnz), bl and bu (n, nz + ng))."""
+    def solve(self, q: np.ndarray, J: np.ndarray, bl: np.ndarray, bu: np.ndarray, first=None) -> QpResult:
+        """Solve the step's n QPs (q (n, nz), J's nonzeros (n, nnz), bl and bu (n, nz + ng));
+        ``first``: the outputs of ``step.function`` on them, where the caller computed them."""
 
     def clip(self, b: np.ndarray) -> np.ndarray:
         """Bounds within +-inf, this back end's stand-in for infinity (np.clip, without its wrapper's cost)."""
@@ -96,9 +103,11 @@ class QpBackend(ABC):
 
 
 class EqualityStep:
-    """Every block's QP under its equalities alone, by one compiled function on all blocks (eight
-    at a time in SIMD lanes, ``codegen.batched``): per block (dz, viol), the minimiser and its
-    largest violation of any bound, inequality or equality.
+    """Every block's QP under its equalities alone, by one SX function (``function``: (q, J's
+    nonzeros, bl, bu, W, H_fF) -> (dz, viol), the last two ``consts``): per block the minimiser
+    and its largest violation of any bound, inequality or equality. Called, it runs compiled on
+    all blocks (eight at a time in SIMD lanes, ``codegen.batched``: compiled on the first call);
+    the real-time iteration composes ``function`` into its linearisation instead.
 
     Equalities on one variable each (the initial state: dz_c = b / J_rc) fix it; on the free
     variables f the QP left, min 1/2 dz_f' H_ff dz_f + g' dz_f s.t. A dz_f = b' (A = J_eq,f;
@@ -139,8 +148,14 @@ class EqualityStep:
         self.H_fF = H[np.ix_(self.free, self.fix_cols)]
         if len(self.rest) > self.MAX_ROWS:
             raise _TooLong(len(self.rest))
-        self.fn = codegen.batched(self._function(J, eq), n, shared=(4, 5), compile=compile, opt="-O1")
+        self.n, self.compile = n, compile
+        self.function = self._function(J, eq)
         self.consts = (np.array(self.W.nonzeros()), self.H_fF.T.ravel())   # column-major
+
+    @functools.cached_property
+    def fn(self):
+        """``function`` on the n blocks, compiled (lanes) or CasADi's map."""
+        return codegen.batched(self.function, self.n, shared=(4, 5), compile=self.compile, opt="-O1")
 
     def _function(self, J_sp: ca.Sparsity, eq: np.ndarray) -> ca.Function:
         nz, ng = J_sp.size2(), J_sp.size1()
@@ -235,17 +250,21 @@ class Daqp(QpBackend):
         QP's solution). The LDL' of A W A' squares A's conditioning: the equalities hold to
         ~1e-9 here (DAQP's: ~1e-14), and a block whose residual passes primal_tol goes to DAQP
         like one whose inequality binds."""
-        dz, viol = self.step(q, J, bl, bu)
+        return self._gate(*self.step(q, J, bl, bu))
+
+    def _gate(self, dz, viol) -> tuple[np.ndarray, np.ndarray]:
         return dz, np.isfinite(viol) & (viol <= self.tol) & np.isfinite(dz).all(axis=1)
 
-    def solve(self, q, J, bl, bu):
+    def solve(self, q, J, bl, bu, first=None):
         if self.step is not None:       # infinite bounds are fine there; DAQP's are clipped
-            dz, solved = self.equality_step(q, J, bl, bu)
+            dz, solved = self._gate(*first) if first is not None else self.equality_step(q, J, bl, bu)
         else:
             dz, solved = np.empty_like(q), np.zeros(len(q), bool)
-        flags, iters, clock = [], int(solved.any()), 0.0
         for i in [i for i in self.lam if solved[i]]:
             del self.lam[i]             # no inequality active: DAQP, if needed next, starts from its equalities
+        if solved.all():
+            return QpResult(dz, True, "qp solved", 1, clock=0.0, first=True)
+        flags, iters, clock = [], int(solved.any()), 0.0
         rest = np.flatnonzero(~solved)
         if len(rest):
             Jd, lo, hi = self.dense_J(J[rest]), self.clip(bl[rest]), self.clip(bu[rest])
@@ -291,7 +310,7 @@ class Conic(QpBackend):
         self.J_sp = ca.horzcat(*[J] * n) if n > 1 else J
         self.nz, self.lam_x, self.lam_a = nz, np.zeros((nz, n)), np.zeros((ng, n))
 
-    def solve(self, q, J, bl, bu):
+    def solve(self, q, J, bl, bu, first=None):
         nz = self.nz
         A = ca.DM(self.J_sp, np.ascontiguousarray(J).ravel())
         dz, self.lam_x, self.lam_a, viol = self.qp(q.T, A, bl[:, :nz].T, bu[:, :nz].T, bl[:, nz:].T, bu[:, nz:].T,
@@ -329,7 +348,7 @@ class Osqp(QpBackend):
         self.qp.setup(sp.triu(to_csc(H), format="csc"), np.zeros(nx), A, -np.ones(A.shape[0]),
                       np.ones(A.shape[0]), **settings)
 
-    def solve(self, q, J, bl, bu):
+    def solve(self, q, J, bl, bu, first=None):
         self.A_data[self.slot] = J[0]
         self.qp.update(q=q[0], l=self.clip(bl[0]), u=self.clip(bu[0]), Ax=self.A_data)
         res = self.qp.solve(raise_error=False)   # status checked here
@@ -354,7 +373,7 @@ class Qpsolvers(QpBackend):
         self.H, self.J_probe = to_csc(H), to_csc(J, np.zeros(J.nnz()))
         self.eq, self.ineq, self.nz = np.nonzero(eq)[0], np.nonzero(~eq)[0], J.size2()
 
-    def solve(self, q, J, bl, bu):
+    def solve(self, q, J, bl, bu, first=None):
         import qpsolvers
 
         nz, lo, hi = self.nz, self.clip(bl[0]), self.clip(bu[0])
@@ -398,7 +417,7 @@ class Cvxpy(QpBackend):
                                                   Jdz >= self.lo[nx:], Jdz <= self.hi[nx:]])
         self.backend = self.options.cvxpy
 
-    def solve(self, q, J, bl, bu):
+    def solve(self, q, J, bl, bu, first=None):
         self.q.value, self.Jnz.value = q[0], J[0]
         self.lo.value, self.hi.value = self.clip(bl[0]), self.clip(bu[0])
         try:

@@ -11,10 +11,13 @@ compiled C function on all blocks (``codegen.batched``),
 with H the cost's Hessian (constant: the cost is a sum of squares of residuals
 linear in the variables, the Gauss-Newton choice) + REGULARISATION I, and z + dz
 is the plan; its cost is the QP model's, exact for this quadratic cost. The
-linearisation gives the QP's data in the back end's form (its bounds too), and
-the cost is one more compiled function on the blocks. A back
-end that solves the whole NLP as one QP (osqp, qpsolvers, cvxpy) gets the
-blocks' QPs assembled into one (block-diagonal H and J). The
+linearisation gives the QP's data in the back end's form (its bounds too). Where
+the back end has a first step (DAQP's equality step), the same call also gives
+that step and its cost on every block, so a step whose every block passes the
+gate is one compiled call; the cost is one more compiled function for blocks
+the back end then solves itself. A back end that solves the whole NLP as one QP
+(osqp, qpsolvers, cvxpy) gets the blocks' QPs assembled into one
+(block-diagonal H and J). The
 first call iterates (``init_iter`` QPs from the cold guess: a plain SQP) so that
 the iteration starts on a solution; every later call takes one QP.
 
@@ -103,33 +106,44 @@ class RealTimeIteration(Solver):
         self.J_sp = J.sparsity()
         H = ca.Function("H", [z, p], [ca.hessian(f, z)[0]])(np.zeros(self.nz), np.zeros(self.np_))
         H = H + REGULARISATION * ca.DM.eye(self.nz)
-        # the QP's data in the back end's form, per block: bounds on [dz; J dz] with lo, hi shared
-        lo, hi = ca.SX.sym("lo", self.nz + self.ng), ca.SX.sym("hi", self.nz + self.ng)
-        at = ca.vertcat(z, g)
-        lin = ca.Function("rti_lin", [z, p, lo, hi], [J, ca.gradient(f, z), f, lo - at, hi - at],
-                          {"cse": True})     # the model's sin and cos once each: 52 -> 14 a block
-        # the plan's cost from the QP model, per block: f + grad'dz + 1/2 dz'H dz (H's nonzeros shared)
-        f0, grad, dz = ca.SX.sym("f"), ca.SX.sym("grad", self.nz), ca.SX.sym("dz", self.nz)
-        Hs = ca.SX.sym("H", H.sparsity())
-        cost = ca.Function("rti_cost", [f0, grad, dz, Hs], [f0 + ca.dot(grad, dz) + 0.5 * ca.bilin(Hs, dz, dz)])
-        compiled = [(lin, (2, 3)), (cost, (3,))]
-        for fn, shared in compiled:      # compiled beside the back end's own (the equality step's)
-            codegen.prepare(fn, n, shared, o.codegen)
-        self.lo, self.hi = np.r_[lbz, lbg], np.r_[ubz, ubg]
         eq = np.asarray(lbg) == np.asarray(ubg)
         if self.assemble:       # [dz of every block; J dz of every block], H and J block-diagonal
             self.qp.setup(ca.diagcat(*[H] * n), ca.diagcat(*[ca.DM(self.J_sp, 1.0)] * n).sparsity(), np.tile(eq, n), 1)
         else:
             self.qp.setup(H, self.J_sp, eq, n)
-        self.lin, self.cost = (codegen.batched(fn, n, shared, o.codegen) for fn, shared in compiled)
+        # the plan's cost from the QP model, per block: f + grad'dz + 1/2 dz'H dz (H's nonzeros shared)
+        f0, grad, dz = ca.SX.sym("f"), ca.SX.sym("grad", self.nz), ca.SX.sym("dz", self.nz)
+        Hs = ca.SX.sym("H", H.sparsity())
+        model = lambda f0, grad, dz: f0 + ca.dot(grad, dz) + 0.5 * ca.bilin(Hs, dz, dz)     # noqa: E731
+        cost = ca.Function("rti_cost", [f0, grad, dz, Hs], [model(f0, grad, dz)])
+        # the QP's data in the back end's form, per block: bounds on [dz; J dz] with lo, hi shared;
+        # with the back end's first step (DAQP's equality step) and that step's cost, in the same call
+        lo, hi = ca.SX.sym("lo", self.nz + self.ng), ca.SX.sym("hi", self.nz + self.ng)
+        at, grad = ca.vertcat(z, g), ca.gradient(f, z)
+        ins, outs = [z, p, lo, hi], [J, grad, f, lo - at, hi - at]
+        self.first = None if self.assemble else self.qp.step
+        if self.first is not None:
+            consts = [ca.SX.sym(f"c{i}", self.first.function.sparsity_in(4 + i)) for i in range(2)]
+            dz, viol = self.first.function(grad, ca.vertcat(*J.nonzeros()), lo - at, hi - at, *consts)
+            ins, outs = ins + [*consts, Hs], outs + [dz, viol, model(f, grad, dz)]
+        lin = ca.Function("rti_lin", ins, outs, {"cse": True})     # the model's sin and cos once each: 52 -> 14 a block
+        compiled = [(lin, tuple(range(2, len(ins)))), (cost, (3,))]
+        for fn, shared in compiled:      # the second compiled beside the first
+            codegen.prepare(fn, n, shared, o.codegen)
         self.H_nz = np.array(H.nonzeros())
+        self.consts = (np.r_[lbz, lbg], np.r_[ubz, ubg]) + ((*self.first.consts, self.H_nz) if self.first else ())
+        self.lin, self.cost = (codegen.batched(fn, n, shared, o.codegen) for fn, shared in compiled)
         self.started = False
 
     def qp_at(self, X: np.ndarray, P: np.ndarray):
         """The blocks' QPs at the guess X (n, nz) and parameters P (n, np): (q, J's nonzeros, bl, bu)
         in the back end's form (bounds on [dz; J dz], unclipped; assembled into one QP for a
         whole-QP back end) and the cost f (n,), per block."""
-        J, grad, f, bl, bu = self.lin(X, P, self.lo, self.hi)
+        return self._qp(self.lin(X, P, *self.consts))
+
+    def _qp(self, lin: list):
+        """``qp_at``'s QPs from the linearisation's outputs."""
+        J, grad, f, bl, bu = lin[:5]
         if self.assemble:       # one QP: every block's dz, then every block's J dz; J's nonzeros block by block
             nz = self.nz
             bl, bu = (np.r_[b[:, :nz].ravel(), b[:, nz:].ravel()][None, :] for b in (bl, bu))
@@ -150,13 +164,15 @@ class RealTimeIteration(Solver):
         n_iter = 1 if self.started else self.options.init_iter
         cost, iters, limit, res = float("nan"), 0, n_iter > 1, None
         for _ in range(n_iter):
-            grad, J, bl, bu, f = self.qp_at(X, P)
-            res = self.qp.solve(grad, J, bl, bu)
+            lin = self.lin(X, P, *self.consts)
+            grad, J, bl, bu, f = self._qp(lin)
+            first = (lin[5], lin[6][:, 0]) if self.first is not None else None     # (dz, viol) per block
+            res = self.qp.solve(grad, J, bl, bu, first)
             iters += res.iterations
             X = X + res.dz.reshape(X.shape)
-            if not res.ok or not np.all(np.isfinite(res.dz)):
+            if not res.ok or not (res.first or np.all(np.isfinite(res.dz))):    # the first step's: gated finite
                 break
-            cost = self.model_cost(f, grad, res.dz)
+            cost = float(np.sum(lin[7])) if res.first else self.model_cost(f, grad, res.dz)
             if n_iter > 1 and np.max(np.abs(res.dz)) < STEP_TOL:
                 limit = False          # the first plan converged
                 break
