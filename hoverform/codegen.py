@@ -69,12 +69,13 @@ def library(fn: ca.Function, opt: str = OPT) -> Path | None:
 
 
 def _compile(name: str, key: str, src: Callable[[], str], flags: tuple[str, ...],
-             fallback: str = "the CasADi virtual machine", wait: bool = True) -> Path | None:
+             fallback: str = "the CasADi virtual machine", wait: bool = True, parts: int = 1) -> Path | None:
     """The shared library of the C source ``src()``, cached by the hash of ``key`` (which names the
     source: written only for a library not yet compiled), the flags, the compiler and the CPU; or
     None (warned once) without a compiler or where compiling fails. With ``wait`` false the
     compiler is only started (in its own process; None): the next call for the same library
-    waits for it."""
+    waits for it. ``parts`` > 1: the source is compiled as that many objects at once, one
+    process each (``-DHV_PARTS``, ``-DHV_PART``: lanes_source's pieces), then linked."""
     cc = compiler()
     if cc is None:
         _warn("no C compiler found", fallback)
@@ -87,21 +88,37 @@ def _compile(name: str, key: str, src: Callable[[], str], flags: tuple[str, ...]
         lib.parent.mkdir(parents=True, exist_ok=True)
         c_file, tmp_lib = lib.with_suffix(".c"), lib.with_suffix(f".{os.getpid()}.tmp.so")
         c_file.write_text(src())
-        _started[lib] = (subprocess.Popen([cc, *flags, str(c_file), "-o", str(tmp_lib), "-lm"], text=True,
-                                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE), tmp_lib)
+        objs = [lib.with_suffix(f".{os.getpid()}.{i}.o") for i in range(parts)] if parts > 1 else []
+        jobs = ([[cc, *flags, "-c", f"-DHV_PARTS={parts}", f"-DHV_PART={i}", str(c_file), "-o", str(o)]
+                 for i, o in enumerate(objs)] or [[cc, *flags, str(c_file), "-o", str(tmp_lib), "-lm"]])
+        _started[lib] = ([_run(job) for job in jobs], objs, tmp_lib)
     if not wait:
         return None
-    proc, tmp_lib = _started.pop(lib)
-    _, err = proc.communicate()
-    if proc.returncode != 0:
-        last = err.strip().splitlines()[-1] if err.strip() else proc.returncode
-        _warn(f"compiling {lib.with_suffix('.c').name} failed: {last}", fallback)
+    procs, objs, tmp_lib = _started.pop(lib)
+    err = _failure(procs)
+    if objs:
+        if err is None:
+            err = _failure([_run([cc, *flags, *map(str, objs), "-o", str(tmp_lib), "-lm"])])
+        for o in objs:
+            o.unlink(missing_ok=True)
+    if err is not None:
+        _warn(f"compiling {lib.with_suffix('.c').name} failed: {err}", fallback)
         return None
     os.replace(tmp_lib, lib)          # atomic: concurrent jobs never load a half-written library
     return lib
 
 
-_started: dict = {}     # library -> (its compiler's process, the file it writes): compiles not yet waited for
+_started: dict = {}     # library -> (its compilers' processes, the link, the file it writes): not yet waited for
+
+
+def _run(cmd: list[str]) -> subprocess.Popen:
+    return subprocess.Popen(cmd, text=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def _failure(procs: list[subprocess.Popen]) -> str | None:
+    """The last line of the first failing process's errors (each waited for), or None."""
+    errs = [(p.communicate()[1], p.returncode) for p in procs]
+    return next(((e.strip().splitlines() or [str(rc)])[-1] for e, rc in errs if rc != 0), None)
 
 
 @functools.cache
@@ -179,6 +196,7 @@ def function(fn: ca.Function, compile: bool = True, opt: str = OPT) -> "CFunctio
 # -- many blocks at once: one SIMD lane a block ---------------------------------------
 LANES = 8         # blocks an instruction works on: 8 doubles fill one AVX-512 register (two AVX2, four SSE2)
 SEGMENT = 400     # instructions a C function: gcc's register allocation grows faster than the length
+PART = 4000       # instructions that are worth a compiler process of their own (one a core at most)
 LANE_FLAGS = ("-O1", "-march=native", "-ffp-contract=off", *FLAGS)    # no fused multiply-add: CasADi's VM's bits
 _ARITH = {ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}", ca.OP_DIV: "{0} / {1}",
           ca.OP_NEG: "-{0}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "{0} + {0}", ca.OP_INV: "1.0 / {0}",
@@ -254,16 +272,20 @@ def lanes_source(fn: ca.Function, lanes: int, shared=()) -> str:
     L = ["#include <math.h>", "#include <stdlib.h>",
          f"typedef double hv __attribute__((vector_size({8 * W})));",
          f"typedef long long hm __attribute__((vector_size({8 * W})));", *_MACROS]
-    for s, seg in enumerate(segments):
-        L += [f"static void __attribute__((noinline)) seg{s}(hv* restrict w, {xs}) {{", *("  " + b for b in seg), "}"]
-    L += [f"int {name}(const double** arg, double** res, long long n) {{",
+    # compiled whole, or in HV_PARTS pieces (-DHV_PARTS=P -DHV_PART=i, objects linked): segment s in piece s % P
+    seg = f"void __attribute__((noinline, visibility(\"hidden\"))) {name}_seg{{}}(hv* restrict w, {xs})"
+    L += [seg.format(s) + ";" for s in range(len(segments))]
+    for s, lines in enumerate(segments):
+        L += [f"#if !defined(HV_PARTS) || {s} % HV_PARTS == HV_PART", seg.format(s) + " {",
+              *("  " + b for b in lines), "}", "#endif"]
+    L += ["#if !defined(HV_PARTS) || HV_PART == 0", f"int {name}(const double** arg, double** res, long long n) {{",
           f"  if (n < {W}) return 2;     /* fewer blocks than lanes */",
           f"  hv* w = aligned_alloc(sizeof(hv), {max(fn.sz_w(), 1)} * sizeof(hv));",
           "  if (!w) return 1;",
           f"  for (long long g = 0; g < n; g += {W}) {{",
           f"    long long b = g + {W} <= n ? g : n - {W};"]
-    L += [f"    seg{s}(w, {at});" for s in range(len(segments))]
-    L += ["  }", "  free(w);", "  return 0;", "}"]
+    L += [f"    {name}_seg{s}(w, {at});" for s in range(len(segments))]
+    L += ["  }", "  free(w);", "  return 0;", "}", "#endif"]
     return "\n".join(L) + "\n"
 
 
@@ -296,8 +318,9 @@ class LaneFunction:
         # the library is named by fn itself and by this emitter's code, not by the source: a
         # library compiled before is loaded without writing its 20 000 lines again
         key = f"{fn.serialize()} {lanes} {sorted(set(shared))} {_EMITTER}"
+        parts = min(os.cpu_count() or 1, 1 + fn.n_instructions() // PART)
         lib = _compile(f"{fn.name()}_lanes{lanes}", key, lambda: lanes_source(fn, lanes, shared), LANE_FLAGS,
-                       fallback="CasADi's map", wait=wait)
+                       fallback="CasADi's map", wait=wait, parts=parts)
         return None if lib is None else cls(fn, n, lib, lanes, shared)
 
     def __call__(self, *inputs) -> list[np.ndarray]:

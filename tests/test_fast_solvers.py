@@ -391,6 +391,28 @@ def test_the_lanes_give_the_vms_bits_block_by_block(tmp_path, monkeypatch, n):
         lf(X[:2], c)
 
 
+def test_a_library_compiled_in_pieces_is_the_library_compiled_whole(tmp_path, monkeypatch):
+    """A long function is compiled as several objects at once (one process each), then linked:
+    the same bits as the library compiled in one piece, and no object file left behind."""
+    f = _lane_probe()
+    X, c = np.random.default_rng(2).normal(size=(5, 3)), np.array([0.5, -1.0])
+    monkeypatch.setenv("HOVERFORM_CACHE", str(tmp_path / "whole"))
+    whole = codegen.LaneFunction.make(f, 5, shared=[1])
+    if whole is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("HOVERFORM_CACHE", str(tmp_path / "pieces"))
+    monkeypatch.setattr(codegen, "PART", 10)
+    monkeypatch.setattr(codegen.os, "cpu_count", lambda: 3)
+    run, cmds = codegen._run, []
+    monkeypatch.setattr(codegen, "_run", lambda cmd: cmds.append(cmd) or run(cmd))
+    pieces = codegen.LaneFunction.make(f, 5, shared=[1])
+    assert isinstance(pieces, codegen.LaneFunction)
+    assert [c[-4] for c in cmds[:3]] == ["-DHV_PART=0", "-DHV_PART=1", "-DHV_PART=2"] and len(cmds) == 4
+    for a, b in zip(whole(X, c), pieces(X, c)):
+        np.testing.assert_array_equal(a, b)
+    assert sorted(p.suffix for p in (tmp_path / "pieces").iterdir()) == [".c", ".so"]
+
+
 def test_a_compiled_library_is_loaded_without_writing_its_source_again(tmp_path, monkeypatch):
     """The library is named by the function and the emitter, not by the source: a second make()
     loads it without calling lanes_source; another function (or lane count) gets its own."""
