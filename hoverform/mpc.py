@@ -165,9 +165,8 @@ class _MPC:
         return Z[..., :-2], Z[..., -2:]
 
     def _clip(self, U: np.ndarray) -> np.ndarray:
-        U = np.where(np.isfinite(U), U, 0.0)
-        return np.stack([np.clip(U[:, 0], self.vp.tau1_min, self.vp.tau1_max),
-                         np.clip(U[:, 1], -self.vp.tau2_max, self.vp.tau2_max)], axis=1)
+        U = np.where(np.isfinite(U), U, 0.0)      # then each column clipped (np.clip's min(max(.)), one call)
+        return np.minimum(np.maximum(U, [self.vp.tau1_min, -self.vp.tau2_max]), [self.vp.tau1_max, self.vp.tau2_max])
 
     def _shifted(self, node_pos: np.ndarray, span: float):
         """Previous solution re-evaluated on the new nodes (held beyond its end): (states, inputs)."""
@@ -196,7 +195,7 @@ class SpatialMPC(_MPC):
         """Measured xi = (u, v, r, d, e); a stalled craft (s' < 2 sdot_min) is lifted to
         s' = 2 sdot_min so that the spatial model stays defined (flagged in the result)."""
         u, v, r = state[:, 3], state[:, 4], state[:, 5]
-        d, e = coords[:, 1], np.clip(coords[:, 2], -1.2, 1.2)
+        d, e = coords[:, 1], np.minimum(np.maximum(coords[:, 2], -1.2), 1.2)     # np.clip, without its wrapper
         q = np.maximum(1 - d * kappa0, 0.2)
         floor = (2 * self.mpc.sdot_min * q + v * np.sin(e)) / np.cos(e)
         stalled = u < floor

@@ -408,7 +408,8 @@ class Path:
         """Search [s_guess - window, s_guess + window]; points whose answer is
         on a window edge inside the path are searched again on the whole path."""
         n = len(p)
-        g = np.broadcast_to(np.asarray(s_guess, dtype=float), (n,))
+        g = (s_guess if isinstance(s_guess, np.ndarray) and s_guess.shape == (n,) and s_guess.dtype == float
+             else np.broadcast_to(np.asarray(s_guess, dtype=float), (n,)))
         w = float(window)
         if not np.all(np.isfinite(g)):
             raise ValueError(f"s_guess={s_guess!r} must be finite")

@@ -340,13 +340,10 @@ class References:
         every table: held constant past the tables' ends. The node below s is the uniform one
         below it plus the breaks before it (``_tabulate``): found without a search per craft."""
         s = np.asarray(s, float)
-        rows = np.arange(len(self.s_lo)) if craft is None else np.asarray(craft)
-        shape = (-1,) + (1,) * (s.ndim - 1)
-        lo, r = self.s_lo[rows].reshape(shape), rows.reshape(shape)
-        x = np.clip(s, lo, lo + self.grid * (self.M - 1))
+        r, lo, top, shift, first = self._rows(craft, s.ndim)
+        x = np.minimum(np.maximum(s, lo), top)        # np.clip, without its wrapper's cost
         i = np.minimum(((x - lo) / self.grid).astype(int), self.M - 2)
-        shift = self._row_shift(r)
-        before = np.searchsorted(self._flat_breaks, x + shift, side="left") - r * self.breaks.shape[1]
+        before = np.searchsorted(self._flat_breaks, x + shift, side="left") - first
         j = i + before
         # nodes j and j + 1 without a stored node table: the last node below x is the larger of
         # the uniform node i and the break before x, the next one the smaller of the two after
@@ -355,6 +352,20 @@ class References:
         dx = x1 - x0
         f = np.where(dx > 0.0, (x - x0) / np.where(dx > 0.0, dx, 1.0), 0.0)
         return r, j, f
+
+    def _rows(self, craft, ndim: int):
+        """(rows, their s_lo, last uniform node, band shift, first break's index), shaped for s of
+        ``ndim`` dimensions; kept for every craft (craft None), the look-up of every step."""
+        key, cache = ((None, ndim) if craft is None else None), self.__dict__.setdefault("_row_cache", {})
+        if key in cache:
+            return cache[key]
+        rows = np.arange(len(self.s_lo)) if craft is None else np.asarray(craft)
+        shape = (-1,) + (1,) * (ndim - 1)
+        lo, r = self.s_lo[rows].reshape(shape), rows.reshape(shape)
+        out = r, lo, lo + self.grid * (self.M - 1), self._row_shift(r), r * self.breaks.shape[1]
+        if key is not None:
+            cache[key] = out
+        return out
 
     def _interpolate(self, name: str, weights) -> np.ndarray:
         """Table ``name`` linearly interpolated with ``weights`` (``_weights``)."""
