@@ -144,6 +144,8 @@ def _rti(su, **options):
     cfg = su.cfg.solver
     rti = make(replace(cfg, options={**cfg.options, **options}) if options else cfg)
     rti.build(su.controller.ocp.nlp)
+    if getattr(rti.qp, "step", None) is not None:
+        rti.qp.step.fn      # the back end's own equality step, compiled before any timing (the loop's is in rti.lin)
     return rti
 
 

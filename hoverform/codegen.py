@@ -244,24 +244,33 @@ def lanes_source(fn: ca.Function, lanes: int, shared=()) -> str:
     W, name, shared = lanes, fn.name(), set(shared)
     nin = [fn.nnz_in(i) for i in range(fn.n_in())]
     nout = [fn.nnz_out(i) for i in range(fn.n_out())]
+    code = [(fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k)) for k in range(fn.n_instructions())]
+    local = _locals(code)
+    value = {}          # work slot -> the C name of the value it holds now
     body = []
-    for k in range(fn.n_instructions()):
-        op, a, o = fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k)
+    for k, (op, a, o) in enumerate(code):
+        arg = [value[j] for j in a] if op not in (ca.OP_INPUT, ca.OP_CONST) else []
+        if op != ca.OP_OUTPUT:
+            out = f"t{k}" if local[k] else f"w[{o[0]}]"
+            value[o[0]] = out
+            out = f"hv {out}" if local[k] else out
         if op == ca.OP_INPUT:
             i, j = a
-            rhs = (f"ZERO + x{i}[{j}]" if i in shared
-                   else "(hv){" + ", ".join(f"x{i}[{l * nin[i] + j}]" for l in range(W)) + "}")
-            body.append(f"w[{o[0]}] = {rhs};")
+            at = [j] * W if i in shared else [l * nin[i] + j for l in range(W)]     # a shared one in every lane
+            rhs = "(hv){" + ", ".join(f"x{i}[{x}]" for x in at) + "}"
+            body.append(f"{out} = {rhs};")
         elif op == ca.OP_OUTPUT:
             i, j = o
-            body.append(" ".join(f"y{i}[{l * nout[i] + j}] = w[{a[0]}][{l}];" for l in range(W)))
+            body.append(" ".join(f"y{i}[{l * nout[i] + j}] = {arg[0]}[{l}];" for l in range(W)))
         elif op == ca.OP_CONST:
-            body.append(f"w[{o[0]}] = ZERO + {_literal(fn.instruction_constant(k))};")
+            body.append(f"{out} = ZERO + {_literal(fn.instruction_constant(k))};")
         elif op in _ARITH:
-            body.append(f"w[{o[0]}] = " + _ARITH[op].format(*(f"w[{j}]" for j in a)) + ";")
+            body.append(f"{out} = " + _ARITH[op].format(*arg) + ";")
         elif op in _LIBM:
-            args = ", ".join(f"w[{j}][l]" for j in a)
-            body.append(f"for (int l = 0; l < {W}; l++) w[{o[0]}][l] = {_LIBM[op]}({args});")
+            lhs = value[o[0]]
+            decl = f"hv {lhs}; " if local[k] else ""
+            args = ", ".join(f"{x}[l]" for x in arg)
+            body.append(f"{decl}for (int l = 0; l < {W}; l++) {lhs}[l] = {_LIBM[op]}({args});")
         else:
             raise Unsupported(f"{fn.name()}: instruction {op} has no lanes")
     xs = ", ".join([f"const double* restrict x{i}" for i in range(len(nin))]
@@ -287,6 +296,21 @@ def lanes_source(fn: ca.Function, lanes: int, shared=()) -> str:
     L += [f"    {name}_seg{s}(w, {at});" for s in range(len(segments))]
     L += ["  }", "  free(w);", "  return 0;", "}", "#endif"]
     return "\n".join(L) + "\n"
+
+
+def _locals(code: list) -> list[bool]:
+    """Per instruction: whether its value is read only in its own segment (of SEGMENT
+    instructions), so that it can live in a local variable (a register) and not in the work
+    array that the segments share."""
+    local, writer = [True] * len(code), {}
+    for k, (op, a, o) in enumerate(code):
+        if op not in (ca.OP_INPUT, ca.OP_CONST):
+            for j in a:
+                if writer[j] // SEGMENT != k // SEGMENT:
+                    local[writer[j]] = False
+        if op != ca.OP_OUTPUT:
+            writer[o[0]] = k
+    return local
 
 
 class LaneFunction:

@@ -357,7 +357,7 @@ def _lane_probe():
     a, b = x[0], x[1]
     arith = [a + b, a - b, a * b, a / b, -a, a ** 2, 2 * a, 1 / b, ca.fabs(a), ca.fmax(a, b), ca.fmin(a, b),
              ca.if_else(a < b, x[2], a), a < b, a <= b, a == b, a != b, ca.logic_and(a, b), ca.logic_or(a < b, x[2]),
-             a + np.inf * c[0], a * 1.5 + c[1]]
+             a + np.inf * c[0], a * 1.5 + c[1], c[0]]
     libm = [ca.sqrt(ca.fabs(a)), ca.sin(a), ca.cos(a), ca.tan(a), ca.exp(a), ca.log(ca.fabs(b)), ca.tanh(a),
             ca.sinh(a), ca.cosh(a), ca.atan(a), ca.asin(a / 10), ca.acos(a / 10), ca.floor(a), ca.ceil(a),
             ca.erf(a), ca.power(ca.fabs(a), b), ca.atan2(a, b), ca.fmod(a, b), ca.hypot(a, b)]
@@ -377,7 +377,7 @@ def test_the_lanes_give_the_vms_bits_block_by_block(tmp_path, monkeypatch, n):
     rng = np.random.default_rng(n)
     X = rng.normal(size=(n, 3)) * 3
     X[1, 0], X[2, 1], X[-1, 0] = np.nan, X[2, 0], -0.0        # fmax/fmin with NaN, a == b, fabs(-0)
-    c = np.array([0.0, -2.5])
+    c = np.array([-0.0, -2.5])              # a shared -0 passed on as -0
     out = lf(X, c)
     assert [o.shape for o in out] == [(n, f.nnz_out(i)) for i in range(f.n_out())]
     for k in range(n):
