@@ -9,6 +9,7 @@ before any run), and a key it does not declare is a ConfigError.
 
 from __future__ import annotations
 
+import math
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, fields
@@ -89,7 +90,7 @@ class SolveResult:
 
     @property
     def finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.x)) and np.isfinite(self.f))
+        return bool(np.isfinite(self.x).all() and math.isfinite(self.f))
 
 
 def check_mapping(name: str, value) -> dict:

@@ -154,7 +154,7 @@ class RealTimeIteration(Solver):
         """f(z + dz) from the QP model, summed over the blocks: f + grad'dz + 1/2 dz'H dz (exact for
         a quadratic cost); f per block, grad and dz per block or assembled."""
         n = len(f)
-        return float(np.sum(self.cost(f, grad.reshape(n, -1), dz.reshape(n, -1), self.H_nz)[0]))
+        return float(self.cost(f, grad.reshape(n, -1), dz.reshape(n, -1), self.H_nz)[0].sum())
 
     def solve(self, p, x0) -> SolveResult:
         """One QP per block; the first call iterates (``init_iter`` QPs) to a solution."""
@@ -172,11 +172,11 @@ class RealTimeIteration(Solver):
             X = X + res.dz.reshape(X.shape)
             if not res.ok or not (res.first or np.all(np.isfinite(res.dz))):    # the first step's: gated finite
                 break
-            cost = float(np.sum(lin[7])) if res.first else self.model_cost(f, grad, res.dz)
+            cost = float(lin[7].sum()) if res.first else self.model_cost(f, grad, res.dz)
             if n_iter > 1 and np.max(np.abs(res.dz)) < STEP_TOL:
                 limit = False          # the first plan converged
                 break
-        ok = bool(res.ok and np.all(np.isfinite(X)))
+        ok = bool(res.ok and np.isfinite(X).all())
         self.started = self.started or ok
         return SolveResult(x=X.ravel(), f=cost if ok else float("nan"), success=ok, status=res.status,
                            iterations=iters, solve_time=time.perf_counter() - t0, limit=bool(limit or res.limit))
