@@ -128,7 +128,7 @@ class RealTimeIteration(Solver):
             ins, outs = ins + [*consts, Hs], outs + [dz, viol, model(f, grad, dz)]
         lin = ca.Function("rti_lin", ins, outs, {"cse": True})     # the model's sin and cos once each: 52 -> 14 a block
         compiled = [(lin, tuple(range(2, len(ins)))), (cost, (3,))]
-        for fn, shared in compiled:      # the second compiled beside the first
+        for fn, shared in compiled:      # both compilers started at once, each beside the other
             codegen.prepare(fn, n, shared, o.codegen)
         self.H_nz = np.array(H.nonzeros())
         self.consts = (np.r_[lbz, lbg], np.r_[ubz, ubg]) + ((*self.first.consts, self.H_nz) if self.first else ())
