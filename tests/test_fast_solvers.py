@@ -413,6 +413,44 @@ def test_a_library_compiled_in_pieces_is_the_library_compiled_whole(tmp_path, mo
     assert sorted(p.suffix for p in (tmp_path / "pieces").iterdir()) == [".c", ".so"]
 
 
+def test_an_input_passed_again_is_read_anew_and_outputs_are_new_arrays(tmp_path, monkeypatch):
+    """The address of an input passed again is kept, its values are read at each call; a copied
+    input (other dtype) gets a new address; each call's outputs are new arrays."""
+    monkeypatch.setenv("HOVERFORM_CACHE", str(tmp_path))
+    f = _lane_probe()
+    lf = codegen.LaneFunction.make(f, 4, shared=[1])
+    if lf is None:
+        pytest.skip("no C compiler")
+    X, c = np.random.default_rng(4).normal(size=(4, 3)), np.array([0.5, 1.0])
+    first = lf(X, c)
+    X[2, 0] += 1.0                               # the same array, changed in place
+    second = lf(X, c)
+    want = np.asarray(f.call([X[2], c])[0].nonzeros())
+    np.testing.assert_array_equal(second[0][2], want)
+    assert not np.array_equal(first[0][2], second[0][2]) and not np.shares_memory(first[0], second[0])
+    np.testing.assert_array_equal(lf(np.asfortranarray(X), c.tolist())[0], lf(X, c)[0])    # copied inputs
+
+
+def test_a_piece_that_fails_to_compile_gives_casadis_map_and_leaves_no_object(tmp_path, monkeypatch):
+    monkeypatch.setenv("HOVERFORM_CACHE", str(tmp_path))
+    if codegen.compiler() is None:
+        pytest.skip("no C compiler")
+    f = _lane_probe()
+    monkeypatch.setattr(codegen, "PART", 10)
+    monkeypatch.setattr(codegen.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(codegen, "_warned", False)
+    run = codegen._run
+
+    def second_piece_broken(cmd):
+        return run(cmd + ["-include", "/nonexistent.h"] if "-DHV_PART=1" in cmd else cmd)
+    monkeypatch.setattr(codegen, "_run", second_piece_broken)
+    with pytest.warns(RuntimeWarning, match="failed"):
+        g = codegen.batched(f, 4, shared=[1])
+    assert isinstance(g, codegen.MappedFunction)      # (CasADi's map, compiled as a library of its own)
+    assert not list(tmp_path.glob("lane_probe_lanes4_*.so"))
+    assert not [p.name for p in tmp_path.iterdir() if p.suffix == ".o" or ".tmp" in p.name]
+
+
 def test_a_compiled_library_is_loaded_without_writing_its_source_again(tmp_path, monkeypatch):
     """The library is named by the function and the emitter, not by the source: a second make()
     loads it without calling lanes_source; another function (or lane count) gets its own."""
