@@ -311,9 +311,10 @@ class StepsWriter:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        table = pa.Table.from_pydict({c: np.asarray(v) for c, v in columns.items()})   # numbers: no copy
-        if self.writer is None:
-            self.writer = pq.ParquetWriter(self.tmp, table.schema)
+        table = pa.Table.from_pydict({c: _arrow(v) for c, v in columns.items()})   # numbers: no copy
+        if self.writer is None:     # dictionary pages for the text columns only: for floats pyarrow
+            text = [f.name for f in table.schema if pa.types.is_string(f.type)]    # tries and drops them (4x)
+            self.writer = pq.ParquetWriter(self.tmp, table.schema, use_dictionary=text)
         self.writer.write_table(table.cast(self.writer.schema))
 
     def close(self) -> None:
@@ -326,6 +327,19 @@ class StepsWriter:
         if self.writer is not None:
             self.writer.close()
         self.tmp.unlink(missing_ok=True)
+
+
+def _arrow(values):
+    """A block's column for arrow: numbers as they are; text (a step's one word repeated per
+    craft) built from its runs of equal values, not string by string (5x faster)."""
+    import pyarrow as pa
+
+    v = np.asarray(values)
+    if v.dtype.kind != "U" or not len(v):
+        return v
+    starts = np.r_[0, np.flatnonzero(v[1:] != v[:-1]) + 1]
+    runs = np.repeat(np.arange(len(starts), dtype=np.int32), np.diff(np.r_[starts, len(v)]))
+    return pa.DictionaryArray.from_arrays(runs, pa.array(v[starts].tolist(), pa.string())).cast(pa.string())
 
 
 def write_config(job_dir, yaml_text: str) -> Path:

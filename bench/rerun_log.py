@@ -33,6 +33,7 @@ Readers: :func:`read_entities`, :func:`recording_status`, :func:`is_complete`.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import uuid
@@ -225,12 +226,12 @@ class RerunObserver:
         self.rec.log("world/craft/heading", rr.Arrows2D.from_fields(origins=xy, vectors=heading))
         if self._prev_xy is not None and self._prev_xy.shape == xy.shape:
             segments = np.stack([self._prev_xy, xy], axis=1)
-            self.rec.log("world/craft/trail", rr.LineStrips2D.from_fields(strips=segments))
+            self.rec.log("world/craft/trail", rr.LineStrips2D.from_fields(strips=_strips(segments)))
         self._prev_xy = xy.copy()
 
     def _log_horizons(self, horizon: np.ndarray) -> None:
         if horizon.ndim == 3 and horizon.shape[-1] == 2 and horizon.shape[1] >= 2:
-            self.rec.log("world/craft/horizon", rr.LineStrips2D.from_fields(strips=horizon))
+            self.rec.log("world/craft/horizon", rr.LineStrips2D.from_fields(strips=_strips(horizon)))
 
     def _log_formation(self, xy: np.ndarray) -> None:
         order = self._order if self._order and len(self._order) == len(xy) - 1 else list(range(1, len(xy)))
@@ -299,6 +300,23 @@ def _default_names(n: int) -> list[str]:
 def _one_line(error: BaseException) -> str:
     text = f"{type(error).__name__}: {error}".strip()
     return " ".join(text.split())
+
+
+@functools.cache
+def _strip_type():
+    return rr.components.LineStrip2DBatch(np.zeros((1, 2, 2))).as_arrow_array().type
+
+
+def _strips(points: np.ndarray):
+    """(n, m, 2) points as n line strips of m points, one arrow array: rerun's own conversion of
+    an array of strips is a Python loop over them (0.84 ms for 1025 horizons, this 0.06 ms)."""
+    import pyarrow as pa
+
+    n, m = points.shape[:2]
+    T = _strip_type()
+    flat = pa.array(np.ascontiguousarray(points, dtype=np.float32).reshape(-1))
+    inner = pa.FixedSizeListArray.from_arrays(flat, type=T.value_type)
+    return pa.ListArray.from_arrays(pa.array(np.arange(0, n * m + 1, m, dtype=np.int32)), inner, type=T)
 
 
 def _clean(values):

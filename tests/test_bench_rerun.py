@@ -190,3 +190,19 @@ def test_steps_without_start_and_viewer_failure(tmp_path, monkeypatch):
         obs.on_step(_step(2))
     assert is_complete(tmp_path / "v.rrd")
     assert {"world/craft/trail", "world/craft/pose"} <= read_entities(tmp_path / "v.rrd")
+
+
+@pytest.mark.parametrize("shape", [(1025, 7, 2), (1, 2, 2), (3, 5, 2)])
+def test_strips_are_reruns_own_conversion(shape):
+    """The horizons' and trails' strips built as one arrow array: the array rerun makes itself."""
+    import rerun as rr
+
+    from bench.rerun_log import _strips
+
+    pts = np.random.default_rng(len(shape)).normal(size=shape)
+    pts[0, 0, 0] = np.nan
+    ours, theirs = _strips(pts), rr.components.LineStrip2DBatch(pts).as_arrow_array()
+    assert ours.type == theirs.type and ours.offsets.equals(theirs.offsets)
+    np.testing.assert_array_equal(ours.values.flatten().to_numpy(), theirs.values.flatten().to_numpy())  # NaN too
+    kept = rr.LineStrips2D.from_fields(strips=ours).strips.as_arrow_array()      # taken as it is
+    assert kept.type == ours.type and kept.offsets.equals(ours.offsets)

@@ -123,6 +123,30 @@ def test_steps_writer_writes_row_groups_atomically(tmp_path):
     assert list((tmp_path / "b").iterdir()) == []              # no part left behind
 
 
+@settings(max_examples=25, deadline=None)
+@given(words=st.lists(st.sampled_from(["track", "slow", "off", "", "réglé"]), min_size=1, max_size=12),
+       n=st.integers(1, 5))
+def test_steps_writer_keeps_text_columns_word_for_word(tmp_path_factory, words, n):
+    """Text columns as the loop gives them (a step's word repeated per craft, numpy str) are
+    written from their runs: read back the same words, row for row, as plain strings."""
+    from bench import records
+
+    d = tmp_path_factory.mktemp("w")
+    mode = np.concatenate([np.full(n, w) for w in words])
+    cols = {"step": np.repeat(np.arange(len(words)), n), "mode": mode, "plan": mode[::-1].copy()}
+    w = records.StepsWriter(d, cols)
+    half = len(mode) // 2
+    for part in (slice(0, half), slice(half, None)):
+        w.write({c: v[part] for c, v in cols.items()})
+    w.close()
+    back = pd.read_parquet(d / records.STEPS_FILE)
+    assert back["mode"].tolist() == mode.tolist() and back["plan"].tolist() == mode[::-1].tolist()
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    assert pq.read_schema(d / records.STEPS_FILE).field("mode").type == pa.string()    # plain text, as before
+
+
 @settings(max_examples=30, deadline=None)
 @given(n=st.integers(2, 300), seed=st.integers(0, 2**16), dup=st.booleans())
 def test_least_separation_k_d_tree_matches_all_pairs(n, seed, dup):
