@@ -57,6 +57,7 @@ _PALETTE = (
     (140, 86, 75), (227, 119, 194), (188, 189, 34), (23, 190, 207),
 )
 _VC_COLOR = (60, 60, 60)
+BATCH = 16      # steps kept before they go to the recording, one send_columns call a entity
 _WARN_KINDS = {"failure", "off", "solver_failure", "fallback", "braking", "stalled", "domain"}
 
 
@@ -73,8 +74,10 @@ class RerunObserver:
     """Observer writing one run to ``path`` (and a viewer when ``viewer``).
 
     Per-craft data are logged as one batch per entity (instance i = craft i,
-    V_c first), so a step costs the same few log calls for 3 or 300 craft;
-    names, colours and sizes are logged once, static. ``heading_length``: length
+    V_c first); BATCH steps are kept and sent as columns, one ``send_columns``
+    call per entity (a viewer sees them BATCH steps late), so the cost per step
+    is nearly the same for 3 or 1000 craft; names, colours and sizes are logged
+    once, static. Text (events, the updater's mode) is logged as it comes. ``heading_length``: length
     (m) of the heading arrows; ``flush_timeout`` (s) bounds the final flush (a
     viewer that went away). The stream is opened on construction; :meth:`on_end`
     closes it, is idempotent, and marks the recording complete or partial.
@@ -93,6 +96,8 @@ class RerunObserver:
         self._prev_xy: np.ndarray | None = None
         self._mode: str | None = None
         self._order: list[int] | None = None
+        self._pending: dict = {}     # entity -> (archetype, [(step, t)], {field: [a step's values]})
+        self._time = (0, 0.0)
         self.rec = rr.RecordingStream(application_id, recording_id=self.recording_id)
         self.rec.set_sinks(*self._sinks(viewer, viewer_port))
         self.rec.send_blueprint(_blueprint(), make_active=True, make_default=True)
@@ -131,13 +136,46 @@ class RerunObserver:
             return
         state = np.asarray(data.state, dtype=float)
         names = self._names_for(state.shape[0])
-        self.rec.set_time("step", sequence=int(data.step))
-        self.rec.set_time("sim_time", duration=float(data.t))
+        self._time = (int(data.step), float(data.t))
+        self.rec.set_time("step", sequence=self._time[0])
+        self.rec.set_time("sim_time", duration=self._time[1])
         self._log_poses(state)
         self._log_horizons(np.asarray(data.horizon_xy, dtype=float))
         self._log_formation(state[:, :2])
         self._log_scalars(data, state)
         self._log_events(data, names)
+        if len(next(iter(self._pending.values()))[1]) >= BATCH:
+            self._send()
+
+    def _queue(self, entity: str, archetype, **fields) -> None:
+        """Keep one step's instances of ``entity`` for :meth:`_send` (``fields``: the archetype's
+        fields, each an array of the step's instances, or an arrow array of them)."""
+        if entity not in self._pending:
+            self._pending[entity] = (archetype, [], {k: [] for k in fields})
+        _, times, values = self._pending[entity]
+        times.append(self._time)
+        for k, v in fields.items():
+            values[k].append(v)
+
+    def _send(self) -> None:
+        """The kept steps to the recording: one ``send_columns`` a entity, every step's
+        instances a row on both timelines (what a ``log`` a step gives, for ~20 calls a batch
+        of BATCH steps instead of ~20 a step)."""
+        import pyarrow as pa
+
+        for entity, (archetype, times, values) in self._pending.items():
+            cols, lengths = {}, None
+            for k, vs in values.items():
+                if isinstance(vs[0], pa.Array):
+                    cols[k], lengths = pa.concat_arrays(vs), [len(v) for v in vs]
+                else:
+                    arrs = [np.atleast_1d(np.asarray(v, dtype=float)) for v in vs]
+                    cols[k], lengths = np.concatenate(arrs), [len(a) for a in arrs]
+            steps, t = zip(*times)
+            rr.send_columns(entity, indexes=[rr.TimeColumn("step", sequence=steps),
+                                             rr.TimeColumn("sim_time", duration=t)],
+                            columns=archetype.columns(**cols).partition(lengths), recording=self.rec)
+        self._pending = {}
 
     def on_end(self, result=None, error: BaseException | None = None) -> None:
         """Mark the recording complete (or partial: <error>), flush and close."""
@@ -145,6 +183,8 @@ class RerunObserver:
             return
         self.closed = True
         try:
+            if self._pending:
+                self._send()
             if error is not None:
                 self.rec.log("events", rr.TextLog(f"run failed: {_one_line(error)}",
                                                   level=rr.TextLogLevel.ERROR))
@@ -222,38 +262,39 @@ class RerunObserver:
     def _log_poses(self, state: np.ndarray) -> None:
         xy = state[:, :2]
         heading = self.heading_length * np.column_stack([np.cos(state[:, 2]), np.sin(state[:, 2])])
-        self.rec.log("world/craft/pose", rr.Points2D.from_fields(positions=xy))
-        self.rec.log("world/craft/heading", rr.Arrows2D.from_fields(origins=xy, vectors=heading))
+        self._queue("world/craft/pose", rr.Points2D, positions=xy.copy())
+        self._queue("world/craft/heading", rr.Arrows2D, origins=xy.copy(), vectors=heading)
         if self._prev_xy is not None and self._prev_xy.shape == xy.shape:
             segments = np.stack([self._prev_xy, xy], axis=1)
-            self.rec.log("world/craft/trail", rr.LineStrips2D.from_fields(strips=_strips(segments)))
+            self._queue("world/craft/trail", rr.LineStrips2D, strips=_strips(segments))
         self._prev_xy = xy.copy()
 
     def _log_horizons(self, horizon: np.ndarray) -> None:
         if horizon.ndim == 3 and horizon.shape[-1] == 2 and horizon.shape[1] >= 2:
-            self.rec.log("world/craft/horizon", rr.LineStrips2D.from_fields(strips=_strips(horizon)))
+            self._queue("world/craft/horizon", rr.LineStrips2D, strips=_strips(horizon))
 
     def _log_formation(self, xy: np.ndarray) -> None:
         order = self._order if self._order and len(self._order) == len(xy) - 1 else list(range(1, len(xy)))
         if len(order) >= 2:
             ring = xy[order + order[:1]]
-            self.rec.log("world/formation", rr.LineStrips2D.from_fields(strips=[ring]))
+            self._queue("world/formation", rr.LineStrips2D, strips=_strips(ring[None]))
 
     def _log_scalars(self, data, state: np.ndarray) -> None:
-        log = self.rec.log
-        log("plots/solve_time", rr.Scalars(_clean(data.solve_time)))
-        log("plots/iterations", rr.Scalars(_clean(data.iterations)))
-        log("plots/objective", rr.Scalars(_clean(data.objective)))
-        log("plots/s_c", rr.Scalars(_clean(data.s_c)))
-        log("plots/solver_ok", rr.Scalars(1.0 if data.solver_ok else 0.0))
+        def log(entity, values):
+            self._queue(entity, rr.Scalars, scalars=values)
+        log("plots/solve_time", _clean(data.solve_time))
+        log("plots/iterations", _clean(data.iterations))
+        log("plots/objective", _clean(data.objective))
+        log("plots/s_c", _clean(data.s_c))
+        log("plots/solver_ok", 1.0 if data.solver_ok else 0.0)
         for key, value in (data.timing or {}).items():
-            log(f"plots/timing/{key}", rr.Scalars(_clean(value)))
+            log(f"plots/timing/{key}", _clean(value))
         inputs = np.asarray(data.inputs, dtype=float).reshape(len(state), -1)
         values = {"lat_err": data.lat_err, "formation_err": data.formation_err, "ekc": data.ekc,
                   "speed/u": state[:, 3], "speed/u_r": data.u_r, "speed/u_rf": data.u_rf,
                   "inputs/tau1": inputs[:, 0], "inputs/tau2": inputs[:, 1]}
         for entity in _PER_CRAFT:
-            log(f"plots/{entity}", rr.Scalars(_clean(values[entity])))
+            log(f"plots/{entity}", _clean(values[entity]))
 
     def _log_events(self, data, names: list[str]) -> None:
         mode = str(data.mode)

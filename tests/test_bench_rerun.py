@@ -206,3 +206,25 @@ def test_strips_are_reruns_own_conversion(shape):
     np.testing.assert_array_equal(ours.values.flatten().to_numpy(), theirs.values.flatten().to_numpy())  # NaN too
     kept = rr.LineStrips2D.from_fields(strips=ours).strips.as_arrow_array()      # taken as it is
     assert kept.type == ours.type and kept.offsets.equals(ours.offsets)
+
+
+def test_steps_sent_in_batches_are_every_step_on_both_timelines(tmp_path):
+    """More steps than a batch (BATCH kept, then one send_columns an entity): every step's row is
+    there once, on its step and sim_time, whole batches and the last partial one alike."""
+    from rerun.chunk import RrdReader
+
+    from bench.rerun_log import BATCH
+
+    steps = 2 * BATCH + 3
+    path = _run(tmp_path / "run.rrd", steps=steps)
+    rows = {}
+    for c in RrdReader(path).stream().to_chunks():
+        if c.entity_path == "/plots/solve_time" and not c.is_static:
+            d = c.to_record_batch().to_pydict()
+            for k, t, v in zip(d["step"], d["sim_time"], d["Scalars:scalars"]):
+                rows[k] = (t, v)
+    assert sorted(rows) == list(range(steps))
+    for k, (t, v) in rows.items():
+        assert v == pytest.approx([0.05 + 0.01 * k])
+        assert t.total_seconds() == pytest.approx(0.2 * k)          # sim_time of the same step
+    assert is_complete(path)
