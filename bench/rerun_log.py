@@ -57,7 +57,7 @@ _PALETTE = (
     (140, 86, 75), (227, 119, 194), (188, 189, 34), (23, 190, 207),
 )
 _VC_COLOR = (60, 60, 60)
-BATCH = 16      # steps kept before they go to the recording, one send_columns call a entity
+BATCH = 16      # steps kept before they go to the recording, one send_columns call an entity
 _WARN_KINDS = {"failure", "off", "solver_failure", "fallback", "braking", "stalled", "domain"}
 
 
@@ -77,8 +77,8 @@ class RerunObserver:
     V_c first); BATCH steps are kept and sent as columns, one ``send_columns``
     call per entity (a viewer sees them BATCH steps late), so the cost per step
     is nearly the same for 3 or 1000 craft; names, colours and sizes are logged
-    once, static. Text (events, the updater's mode) is logged as it comes. ``heading_length``: length
-    (m) of the heading arrows; ``flush_timeout`` (s) bounds the final flush (a
+    once, static. Text (events, the updater's mode) is logged as it comes.
+    ``heading_length``: length (m) of the heading arrows; ``flush_timeout`` (s) bounds the final flush (a
     viewer that went away). The stream is opened on construction; :meth:`on_end`
     closes it, is idempotent, and marks the recording complete or partial.
     """
@@ -158,7 +158,7 @@ class RerunObserver:
             values[k].append(v)
 
     def _send(self) -> None:
-        """The kept steps to the recording: one ``send_columns`` a entity, every step's
+        """The kept steps to the recording: one ``send_columns`` an entity, every step's
         instances a row on both timelines (what a ``log`` a step gives, for ~20 calls a batch
         of BATCH steps instead of ~20 a step)."""
         import pyarrow as pa

@@ -246,7 +246,8 @@ def lanes_source(fn: ca.Function, lanes: int, shared=()) -> str:
     W, name, shared = lanes, fn.name(), set(shared)
     nin = [fn.nnz_in(i) for i in range(fn.n_in())]
     nout = [fn.nnz_out(i) for i in range(fn.n_out())]
-    code = [(fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k)) for k in range(fn.n_instructions())]
+    code = [(fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k))
+            for k in range(fn.n_instructions())]
     local = _locals(code)
     value = {}          # work slot -> the C name of the value it holds now
     body = []
