@@ -97,6 +97,7 @@ class RerunObserver:
         self._mode: str | None = None
         self._order: list[int] | None = None
         self._pending: dict = {}     # entity -> (archetype, [(step, t)], {field: [a step's values]})
+        self._kept = 0               # steps in _pending
         self._time = (0, 0.0)
         self.rec = rr.RecordingStream(application_id, recording_id=self.recording_id)
         self.rec.set_sinks(*self._sinks(viewer, viewer_port))
@@ -144,7 +145,8 @@ class RerunObserver:
         self._log_formation(state[:, :2])
         self._log_scalars(data, state)
         self._log_events(data, names)
-        if len(next(iter(self._pending.values()))[1]) >= BATCH:
+        self._kept += 1
+        if self._kept >= BATCH:
             self._send()
 
     def _queue(self, entity: str, archetype, **fields) -> None:
@@ -175,7 +177,7 @@ class RerunObserver:
             rr.send_columns(entity, indexes=[rr.TimeColumn("step", sequence=steps),
                                              rr.TimeColumn("sim_time", duration=t)],
                             columns=archetype.columns(**cols).partition(lengths), recording=self.rec)
-        self._pending = {}
+        self._pending, self._kept = {}, 0
 
     def on_end(self, result=None, error: BaseException | None = None) -> None:
         """Mark the recording complete (or partial: <error>), flush and close."""

@@ -108,7 +108,7 @@ def _compile(name: str, key: str, src: Callable[[], str], flags: tuple[str, ...]
     return lib
 
 
-_started: dict = {}     # library -> (its compilers' processes, the link, the file it writes): not yet waited for
+_started: dict = {}     # library -> (its compilers' processes, their objects, the file it writes): not yet waited for
 
 
 def _run(cmd: list[str]) -> subprocess.Popen:
@@ -229,6 +229,14 @@ class Unsupported(Exception):
     """An instruction the lanes do not have (OP_PRINTME, OP_SIGN...), or a function not of SX."""
 
 
+def _unsupported(fn: ca.Function) -> str | None:
+    """Why the lanes cannot take ``fn`` (not SX, or an instruction they lack), or None."""
+    if not fn.is_a("SXFunction"):
+        return f"{fn.name()} is not an SX function"
+    op = next((op for op in map(fn.instruction_id, range(fn.n_instructions())) if op not in _OPS), None)
+    return None if op is None else f"{fn.name()}: instruction {op} has no lanes"
+
+
 def _literal(c: float) -> str:
     return "INFINITY" if c == math.inf else "(-INFINITY)" if c == -math.inf else "NAN" if c != c else c.hex()
 
@@ -241,8 +249,9 @@ def lanes_source(fn: ca.Function, lanes: int, shared=()) -> str:
     fn's own (OP_INPUT, OP_CONST, arithmetic...), each on a vector of ``lanes`` doubles, in
     functions of SEGMENT instructions sharing one work array; Unsupported where fn has an
     instruction the lanes do not."""
-    if not fn.is_a("SXFunction"):
-        raise Unsupported(f"{fn.name()} is not an SX function")
+    why = _unsupported(fn)
+    if why is not None:
+        raise Unsupported(why)
     W, name, shared = lanes, fn.name(), set(shared)
     nin = [fn.nnz_in(i) for i in range(fn.n_in())]
     nout = [fn.nnz_out(i) for i in range(fn.n_out())]
@@ -269,13 +278,11 @@ def lanes_source(fn: ca.Function, lanes: int, shared=()) -> str:
             body.append(f"{out} = ZERO + {_literal(fn.instruction_constant(k))};")
         elif op in _ARITH:
             body.append(f"{out} = " + _ARITH[op].format(*arg) + ";")
-        elif op in _LIBM:
+        else:           # _LIBM (_unsupported let no other through)
             lhs = value[o[0]]
             decl = f"hv {lhs}; " if local[k] else ""
             args = ", ".join(f"{x}[l]" for x in arg)
             body.append(f"{decl}for (int l = 0; l < {W}; l++) {lhs}[l] = {_LIBM[op]}({args});")
-        else:
-            raise Unsupported(f"{fn.name()}: instruction {op} has no lanes")
     xs = ", ".join([f"const double* restrict x{i}" for i in range(len(nin))]
                    + [f"double* restrict y{i}" for i in range(len(nout))])
     at = ", ".join([f"arg[{i}]" + ("" if i in shared else f" + b * {nin[i]}") for i in range(len(nin))]
@@ -340,8 +347,8 @@ class LaneFunction:
         """``fn`` on n blocks in lanes, or None where it has no lanes (Unsupported) or fails to
         compile; with ``wait`` false, None after starting its compiler (``prepare``)."""
         lanes = min(LANES, 1 << int(math.log2(n)))
-        if not fn.is_a("SXFunction") or any(fn.instruction_id(k) not in _OPS for k in range(fn.n_instructions())):
-            return None      # Unsupported (checked without writing the source)
+        if _unsupported(fn) is not None:
+            return None      # checked without writing the source
         # the library is named by fn itself and by this emitter's code, not by the source: a
         # library compiled before is loaded without writing its 20 000 lines again
         key = f"{fn.serialize()} {lanes} {sorted(set(shared))} {_EMITTER}"

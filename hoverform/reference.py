@@ -356,15 +356,15 @@ class References:
     def _rows(self, craft, ndim: int):
         """(rows, their s_lo, last uniform node, band shift, first break's index), shaped for s of
         ``ndim`` dimensions; kept for every craft (craft None), the look-up of every step."""
-        key, cache = ((None, ndim) if craft is None else None), self.__dict__.setdefault("_row_cache", {})
-        if key in cache:
-            return cache[key]
+        every = self.__dict__.setdefault("_rows_every", {})      # ndim -> the rows of every craft
+        if craft is None and ndim in every:
+            return every[ndim]
         rows = np.arange(len(self.s_lo)) if craft is None else np.asarray(craft)
         shape = (-1,) + (1,) * (ndim - 1)
         lo, r = self.s_lo[rows].reshape(shape), rows.reshape(shape)
         out = r, lo, lo + self.grid * (self.M - 1), self._row_shift(r), r * self.breaks.shape[1]
-        if key is not None:
-            cache[key] = out
+        if craft is None:
+            every[ndim] = out
         return out
 
     def _interpolate(self, name: str, weights) -> np.ndarray:

@@ -23,8 +23,8 @@ by the ``conic`` back end and the ``sqp`` plug-in's QPs.
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
 import functools
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import casadi as ca
@@ -265,9 +265,8 @@ class Daqp(QpBackend):
         if solved.all():
             return QpResult(dz, True, "qp solved", 1, clock=0.0, first=True)
         flags, iters, clock = [], int(solved.any()), 0.0
-        rest = np.flatnonzero(~solved)
-        if len(rest):
-            Jd, lo, hi = self.dense_J(J[rest]), self.clip(bl[rest]), self.clip(bu[rest])
+        rest = np.flatnonzero(~solved)      # not empty: all solved returned above
+        Jd, lo, hi = self.dense_J(J[rest]), self.clip(bl[rest]), self.clip(bu[rest])
         for j, i in enumerate(rest):
             kw = {"dual_start": self.lam[i]} if i in self.lam else {}
             x, _, flag, info = self.daqp.solve(self.H, q[i], Jd[j], hi[j], lo[j], self.sense, **kw, **self.settings)
