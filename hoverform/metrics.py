@@ -38,6 +38,46 @@ def min_separation(pos: np.ndarray) -> float:
     return best
 
 
+class Separation:
+    """The least separation of the real craft, step after step, from the pairs whose slots lie close.
+
+    The slots are one rigid motion of the offsets r_k (V_c's pose), so with e_k = |p_k - slot_k|
+    (the vector error) |p_i - p_j| >= |r_i - r_j| - e_i - e_j. The pair of nearest slots (r0 apart)
+    is within r0 + 2 E (E = max e_k), so no pair whose slots lie more than r0 + 4 E apart can be the
+    closest: only those are measured, exactly. With E above r0 / 4 (the pairs kept are those within 2 r0),
+    or for a few craft, it is :func:`min_separation`. The pairs are found on construction (a k-d tree).
+    """
+
+    def __init__(self, offsets: np.ndarray):
+        self.offsets = np.asarray(offsets, dtype=float)[1:]      # the members' r_k (V_c excluded), m
+        # (r0, i, j, |r_i - r_j|) by slot distance
+        self._pairs = self._slot_pairs() if len(self.offsets) > KDTREE_ABOVE else None
+
+    def _slot_pairs(self):
+        from scipy.spatial import cKDTree
+
+        r = self.offsets
+        tree = cKDTree(r)
+        r0 = float(tree.query(r, k=2)[0][:, 1].min())
+        ij = tree.query_pairs(2.0 * r0, output_type="ndarray") if r0 > 0 else np.zeros((0, 2), int)
+        rho = np.linalg.norm(r[ij[:, 0]] - r[ij[:, 1]], axis=1)
+        order = np.argsort(rho, kind="stable")
+        return r0, ij[order, 0], ij[order, 1], rho[order]
+
+    def __call__(self, pos: np.ndarray, err: np.ndarray) -> float:
+        """Least distance between the members at ``pos`` (n, 2), their vector errors ``err`` (n,), m."""
+        n = len(pos)
+        if n <= KDTREE_ABOVE or n != len(self.offsets):
+            return min_separation(pos)
+        r0, i, j, rho = self._pairs
+        reach = r0 + 4.0 * float(err.max()) + 1e-9 * (1.0 + r0)     # (rounding of the rigid motion)
+        if not reach <= 2.0 * r0:          # (NaN too) the nearest pair may lie beyond the pairs kept
+            return min_separation(pos)
+        k = int(np.searchsorted(rho, reach, side="right"))
+        d = pos[i[:k]] - pos[j[:k]]
+        return float(np.sqrt((d * d).sum(axis=1).min()))
+
+
 def settle_length(s: np.ndarray, err: np.ndarray, bound: float = BOUND) -> float:
     """Path length from s[0] until err stays below bound for good (NaN if it never does)."""
     above = np.nonzero(err >= bound)[0]
@@ -73,10 +113,11 @@ STEP_SCALARS = ("step", "t", "s", "solve_time", "t_step", "solver_ok", "solver_r
                 "objective", "t_params", "t_solve", "t_extract", "plan")
 
 
-def reduce_step(columns: dict) -> dict:
+def reduce_step(columns: dict, separation: Separation | None = None) -> dict:
     """One step's row of per-craft columns (V_c first, then the members) reduced to the
     scalars the run's figures need: V_c's STEP_SCALARS and, over the members, the max
     and sum of |lat_err|, formation_err and |ekc|, their count, their least separation
+    (``separation``'s, the formation's :class:`Separation`, else :func:`min_separation`)
     and the stalled craft (all craft)."""
     out = {k: columns[k][0] for k in STEP_SCALARS}
     lat, verr, ekc = np.abs(columns["lat_err"][1:]), columns["formation_err"][1:], np.abs(columns["ekc"][1:])
@@ -85,7 +126,8 @@ def reduce_step(columns: dict) -> dict:
         out[f"{name}_max"] = float(x.max()) if n else 0.0
         out[f"{name}_sum"] = float(x.sum())
     out["members"] = n
-    out["min_sep"] = min_separation(np.stack([columns["x"][1:], columns["y"][1:]], axis=1))
+    pos = np.stack([columns["x"][1:], columns["y"][1:]], axis=1)
+    out["min_sep"] = min_separation(pos) if separation is None else separation(pos, verr)
     out["stalled"] = int(np.sum(columns["stalled"]))
     return out
 
