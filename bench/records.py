@@ -50,6 +50,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from bench.worker import Worker
+
 SCHEMA_VERSION = 1
 
 RESULT_FILE = "result.json"
@@ -300,14 +302,21 @@ def write_steps(job_dir, steps: pd.DataFrame) -> Path:
 
 class StepsWriter:
     """``<job_dir>/steps.parquet`` as the run goes (a hoverform StepSink): each block of
-    steps is one row group of a temporary file beside it, which ``close`` fsyncs and
-    moves into place (readers see no file or the whole one); ``abort`` removes it."""
+    steps is one row group of a temporary file beside it, written on a thread of its own
+    (``bench.worker``) while the loop goes on; ``close`` waits for it, fsyncs and moves the
+    file into place (readers see no file or the whole one); ``abort`` removes it."""
 
     def __init__(self, job_dir, columns=()):
         self.path, self.columns = Path(job_dir) / STEPS_FILE, list(columns)
         self.tmp, self.writer = _temp_beside(self.path), None
+        self._worker = Worker("steps")
 
     def write(self, columns: dict) -> None:
+        """Hand one block (arrays the caller no longer changes) to the thread; the block before
+        it is waited for, and its error raised here."""
+        self._worker.submit(self._write, columns)
+
+    def _write(self, columns: dict) -> None:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
@@ -318,12 +327,17 @@ class StepsWriter:
         self.writer.write_table(table.cast(self.writer.schema))
 
     def close(self) -> None:
+        self._worker.close()
         if self.writer is None:         # no step at all: the empty table
-            self.write({c: [] for c in self.columns})
+            self._write({c: [] for c in self.columns})
         self.writer.close()
         _commit(self.tmp, self.path)
 
     def abort(self) -> None:
+        try:
+            self._worker.close()
+        except Exception as exc:        # the run's own error is the one raised
+            warnings.warn(f"{self.tmp.name}: a block of steps was not written ({exc})", RuntimeWarning, stacklevel=2)
         if self.writer is not None:
             self.writer.close()
         self.tmp.unlink(missing_ok=True)

@@ -12,6 +12,7 @@ computed from the true state.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -82,6 +83,7 @@ class ClosedLoop:
         self.s_guess = setup.refs.start_coords()[0] if sc.initial == "formation" else np.full(n, sc.line_start_s)
         self.rows = []          # step rows not yet handed to the sink (all of them without one)
         self.per_step = []      # metrics.reduce_step of every step: the run's figures come from these
+        self.separation = metrics.Separation(setup.offsets)
         self.events, self.off_since, self.last_mode, self.last = [], None, None, None
         self.info = run_info(setup)
 
@@ -169,7 +171,7 @@ class ClosedLoop:
         stalled = plan.stalled if plan is not None and plan.stalled is not None else np.zeros(len(data.state), bool)
         row = _rows(data, stalled, t_step)
         self.rows.append(row)
-        self.per_step.append(metrics.reduce_step(row))
+        self.per_step.append(metrics.reduce_step(row, self.separation))
         self.last = row
         if self.sink is not None and len(self.rows) * len(data.state) >= SINK_ROWS:
             self.flush()
@@ -296,7 +298,7 @@ def _step_data(su, m: Measured, coords, inputs, factor, err: Errors, plan: Plan 
     return StepData(
         step=m.step, t=m.t, s_c=m.s_c, state=m.state.copy(), path_coords=coords, inputs=inputs,
         d_ref=d_ref, u_r=u_r, u_rf=u_r * factor, lat_err=lat, ekc=err.ekc, formation_err=err.vector,
-        horizon_xy=plan.horizon_xy if plan is not None else np.repeat(m.state[:, None, :2], N, 1),
+        horizon=plan.horizon if plan is not None else functools.partial(np.repeat, m.state[:, None, :2].copy(), N, 1),
         solve_time=plan.solve_time if plan else 0.0, iterations=plan.iterations if plan else 0,
         solver_ok=plan.ok if plan else True, objective=plan.objective if plan else float("nan"),
         mode=mode, plan=plan.mode if plan else "none", timing=plan.timing if plan else {}, events=events,

@@ -123,6 +123,42 @@ def test_steps_writer_writes_row_groups_atomically(tmp_path):
     assert list((tmp_path / "b").iterdir()) == []              # no part left behind
 
 
+def test_worker_runs_one_task_at_a_time_and_raises_its_error():
+    import threading
+
+    from bench.worker import Worker
+
+    w, seen, gate = Worker("t"), [], threading.Event()
+    w.submit(lambda: (gate.wait(5), seen.append(1)))
+    later = threading.Timer(0.05, gate.set)
+    later.start()
+    fut = w.submit(seen.append, 2)           # waits for the first task: order kept, one in flight
+    assert seen[:1] == [1] and fut.result(5) is None and seen == [1, 2]
+    w.submit(lambda: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        w.submit(seen.append, 3)             # the task before it raised: raised here, this one not run
+    w.close()
+    assert seen == [1, 2] and w._pool is None
+
+
+def test_steps_writer_error_on_its_thread_is_raised_and_abort_leaves_nothing(tmp_path, monkeypatch):
+    """A block that fails on the writer's thread: the next write (or close) raises it; abort
+    then leaves no file behind, with a warning naming the lost block."""
+    from bench import records
+
+    cols = {"step": np.arange(3), "s": np.linspace(0, 1, 3)}
+    w = records.StepsWriter(tmp_path, cols)
+    w.write(cols)
+    monkeypatch.setattr(records, "_arrow", lambda v: 1 / 0)
+    w.write(cols)
+    with pytest.raises(ZeroDivisionError):
+        w.write(cols)
+    w.write(cols)
+    with pytest.warns(RuntimeWarning, match="not written"):
+        w.abort()
+    assert list(tmp_path.iterdir()) == []
+
+
 @settings(max_examples=25, deadline=None)
 @given(words=st.lists(st.sampled_from(["track", "slow", "off", "", "réglé"]), min_size=1, max_size=12),
        n=st.integers(1, 5))
@@ -167,3 +203,42 @@ def test_a_large_streamed_run_keeps_its_shape():
     a, b = hoverform.run(cfg), hoverform.run(cfg, sink=sink)
     assert len(sink.blocks) >= 1 and sum(map(len, sink.blocks)) == len(a.steps) == 60 * 257
     assert a.summary["formation_err_max_m"] == b.summary["formation_err_max_m"] < 0.05
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(metrics.KDTREE_ABOVE + 1, 260), seed=st.integers(0, 2**16),
+       scale=st.sampled_from([0.0, 1e-3, 0.02, 0.1, 0.3, 2.0]), grid=st.booleans())
+def test_least_separation_from_the_slots_matches_all_pairs(n, seed, scale, grid):
+    """Members a rigid motion of their offsets plus errors of any size: the slot pairs' bound gives
+    the least distance of all pairs (from the pairs near in slot while the errors are small)."""
+    rng = np.random.default_rng(seed)
+    if grid:
+        side = int(np.ceil(np.sqrt(n)))
+        r = 0.6 * np.stack(np.divmod(np.arange(n), side), axis=1).astype(float) + rng.normal(0, 0.01, (n, 2))
+    else:
+        r = rng.uniform(-8, 8, (n, 2))
+    offsets = np.vstack([[0.0, 0.0], r])
+    a = rng.uniform(-np.pi, np.pi)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    slot = r @ rot.T + rng.uniform(-50, 50, 2)
+    pos = slot + scale * rng.normal(size=(n, 2))
+    err = np.linalg.norm(pos - slot, axis=1)
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    d[np.diag_indices(n)] = np.inf
+    sep = metrics.Separation(offsets)
+    assert sep(pos, err) == pytest.approx(d.min(), rel=1e-12, abs=1e-15)
+    assert sep(pos, err) == pytest.approx(d.min(), rel=1e-12, abs=1e-15)     # the pairs kept, again
+
+
+def test_least_separation_from_the_slots_measures_only_near_pairs(monkeypatch):
+    """Small errors: the answer comes from the slot pairs, not the k-d tree (made to fail here)."""
+    n = 400
+    r = 0.6 * np.stack(np.divmod(np.arange(n), 20), axis=1).astype(float)
+    pos = r + np.random.default_rng(1).normal(0, 0.01, (n, 2))
+    err = np.linalg.norm(pos - r, axis=1)
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    d[np.diag_indices(n)] = np.inf
+    sep = metrics.Separation(np.vstack([[0.0, 0.0], r]))
+    monkeypatch.setattr(metrics, "min_separation", lambda pos: pytest.fail("k-d tree used"))
+    assert sep(pos, err) == pytest.approx(d.min(), rel=1e-12)
+    assert len(sep._pairs[1]) < 7 * n          # pairs within 2 spacings only: 6 per member inside the grid
