@@ -36,6 +36,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import time
 import uuid
 import warnings
 from pathlib import Path
@@ -44,6 +45,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
+
+from bench.worker import Worker
 
 COMPLETE = "complete"
 PARTIAL = "partial"
@@ -57,7 +60,8 @@ _PALETTE = (
     (140, 86, 75), (227, 119, 194), (188, 189, 34), (23, 190, 207),
 )
 _VC_COLOR = (60, 60, 60)
-BATCH = 16      # steps kept before they go to the recording, one send_columns call an entity
+BATCH = 64      # steps kept at most before they go to the recording, one send_columns call an entity
+LAG = 2.0       # s (wall time): a batch goes sooner when its first step is this old (a live viewer's lag)
 _WARN_KINDS = {"failure", "off", "solver_failure", "fallback", "braking", "stalled", "domain"}
 
 
@@ -96,9 +100,9 @@ class RerunObserver:
         self._prev_xy: np.ndarray | None = None
         self._mode: str | None = None
         self._order: list[int] | None = None
-        self._pending: dict = {}     # entity -> (archetype, [(step, t)], {field: [a step's values]})
-        self._kept = 0               # steps in _pending
-        self._time = (0, 0.0)
+        self._kept: list = []        # (StepData, state, the previous step's positions or None, its horizon's future)
+        self._since = 0.0            # time.monotonic() of the batch's first step
+        self._worker = Worker("rerun")   # the horizons (bench.worker)
         self.rec = rr.RecordingStream(application_id, recording_id=self.recording_id)
         self.rec.set_sinks(*self._sinks(viewer, viewer_port))
         self.rec.send_blueprint(_blueprint(), make_active=True, make_default=True)
@@ -132,52 +136,92 @@ class RerunObserver:
         self.rec.log("meta/run", rr.TextDocument(_json_scalars(info)), static=True)
 
     def on_step(self, data) -> None:
-        """Log one control step: poses, trails, horizons, formation, scalars, events."""
+        """Keep one control step for its batch (the step's arrays, not copies: the loop makes new
+        ones every step); events and the updater's mode are logged now."""
         if self.closed:
             return
         state = np.asarray(data.state, dtype=float)
-        names = self._names_for(state.shape[0])
-        self._time = (int(data.step), float(data.t))
-        self.rec.set_time("step", sequence=self._time[0])
-        self.rec.set_time("sim_time", duration=self._time[1])
-        self._log_poses(state)
-        self._log_horizons(np.asarray(data.horizon_xy, dtype=float))
-        self._log_formation(state[:, :2])
-        self._log_scalars(data, state)
+        n = state.shape[0]
+        if self._kept and n != self._kept[0][1].shape[0]:       # a batch holds one number of craft
+            self._send()
+        names = self._names_for(n)
+        self.rec.set_time("step", sequence=int(data.step))
+        self.rec.set_time("sim_time", duration=float(data.t))
         self._log_events(data, names)
-        self._kept += 1
-        if self._kept >= BATCH:
+        prev = self._prev_xy if self._prev_xy is not None and self._prev_xy.shape == (n, 2) else None
+        horizon = self._worker.submit(_horizon, data)       # path to world: NumPy, off the loop's thread
+        self._kept.append((data, state, prev, horizon))
+        self._prev_xy = state[:, :2]
+        if not self._since:
+            self._since = time.monotonic()
+        if len(self._kept) >= BATCH or time.monotonic() - self._since >= LAG:
             self._send()
 
-    def _queue(self, entity: str, archetype, **fields) -> None:
-        """Keep one step's instances of ``entity`` for :meth:`_send` (``fields``: the archetype's
-        fields, each an array of the step's instances, or an arrow array of them)."""
-        if entity not in self._pending:
-            self._pending[entity] = (archetype, [], {k: [] for k in fields})
-        _, times, values = self._pending[entity]
-        times.append(self._time)
-        for k, v in fields.items():
-            values[k].append(v)
-
     def _send(self) -> None:
-        """The kept steps to the recording: one ``send_columns`` an entity, every step's
-        instances a row on both timelines (what a ``log`` a step gives, for ~20 calls a batch
-        of BATCH steps instead of ~20 a step)."""
-        import pyarrow as pa
+        """The kept steps to the recording: one ``send_columns`` an entity for the whole batch,
+        every step's instances a row on both timelines (what one ``log`` a step gives), the
+        per-step arrays stacked and converted once. (On a thread of its own it took the GIL from
+        the controller: the steps it overlapped took 5-11 ms longer at 1024 members; only the
+        horizons, NumPy's work, are made there.)"""
+        batch, order = self._kept, self._order
+        self._kept, self._since = [], 0.0
+        if not batch:
+            return
+        data = [d for d, _, _, _ in batch]
+        X = np.stack([x for _, x, _, _ in batch])               # (B, n, 6)
+        B, n = X.shape[:2]
+        xy = X[:, :, :2]
+        every = list(range(B))
+        send = functools.partial(self._send_entity, np.array([d.step for d in data], dtype=np.int64),
+                                 np.array([d.t for d in data], dtype=float))
+        send("world/craft/pose", rr.Points2D, every, n, positions=xy.reshape(-1, 2))
+        heading = self.heading_length * np.stack([np.cos(X[:, :, 2]), np.sin(X[:, :, 2])], axis=-1)
+        send("world/craft/heading", rr.Arrows2D, every, n, origins=xy.reshape(-1, 2), vectors=heading.reshape(-1, 2))
+        trail = [k for k, (_, _, prev, _) in enumerate(batch) if prev is not None]
+        if trail:
+            seg = np.stack([np.stack([batch[k][2], xy[k]], axis=1) for k in trail])   # (B', n, 2, 2)
+            send("world/craft/trail", rr.LineStrips2D, trail, n, strips=_strips(seg.reshape(-1, 2, 2)))
+        hor = [h.result() for _, _, _, h in batch]
+        kept = [k for k, h in enumerate(hor) if h.ndim == 3 and h.shape[-1] == 2 and h.shape[1] >= 2]
+        shapes = {hor[k].shape for k in kept}
+        if len(shapes) == 1:
+            H = np.stack([hor[k] for k in kept])
+            send("world/craft/horizon", rr.LineStrips2D, kept, H.shape[1], strips=_strips(H.reshape(-1, *H.shape[2:])))
+        else:                                                   # horizons of several lengths: one strip set a step
+            for k in kept:
+                send("world/craft/horizon", rr.LineStrips2D, [k], len(hor[k]), strips=_strips(hor[k]))
+        ring = order if order and len(order) == n - 1 else list(range(1, n))
+        if len(ring) >= 2:
+            send("world/formation", rr.LineStrips2D, every, 1, strips=_strips(xy[:, ring + ring[:1]]))
+        self._send_scalars(send, data, X)
 
-        for entity, (archetype, times, values) in self._pending.items():
-            cols, lengths = {}, None
-            for k, vs in values.items():
-                if isinstance(vs[0], pa.Array):
-                    cols[k], lengths = pa.concat_arrays(vs), [len(v) for v in vs]
-                else:
-                    arrs = [np.atleast_1d(np.asarray(v, dtype=float)) for v in vs]
-                    cols[k], lengths = np.concatenate(arrs), [len(a) for a in arrs]
-            steps, t = zip(*times)
-            rr.send_columns(entity, indexes=[rr.TimeColumn("step", sequence=steps),
-                                             rr.TimeColumn("sim_time", duration=t)],
-                            columns=archetype.columns(**cols).partition(lengths), recording=self.rec)
-        self._pending, self._kept = {}, 0
+    def _send_scalars(self, send, data: list, X: np.ndarray) -> None:
+        B, n = X.shape[:2]
+        every = list(range(B))
+        for entity, values in (("solve_time", [d.solve_time for d in data]), ("iterations", [d.iterations for d in data]),
+                               ("objective", [d.objective for d in data]), ("s_c", [d.s_c for d in data]),
+                               ("solver_ok", [1.0 if d.solver_ok else 0.0 for d in data])):
+            send(f"plots/{entity}", rr.Scalars, every, 1, scalars=_clean(np.asarray(values, dtype=float)))
+        keys = list(dict.fromkeys(k for d in data for k in (d.timing or {})))
+        for key in keys:
+            rows = [k for k, d in enumerate(data) if key in (d.timing or {})]
+            send(f"plots/timing/{key}", rr.Scalars, rows, 1,
+                 scalars=_clean(np.array([data[k].timing[key] for k in rows], dtype=float)))
+        inputs = np.stack([np.asarray(d.inputs, dtype=float).reshape(n, -1) for d in data])
+        values = {"lat_err": [d.lat_err for d in data], "formation_err": [d.formation_err for d in data],
+                  "ekc": [d.ekc for d in data], "speed/u": X[:, :, 3], "speed/u_r": [d.u_r for d in data],
+                  "speed/u_rf": [d.u_rf for d in data], "inputs/tau1": inputs[:, :, 0], "inputs/tau2": inputs[:, :, 1]}
+        for entity in _PER_CRAFT:
+            v = np.asarray(values[entity], dtype=float).reshape(B, -1)
+            send(f"plots/{entity}", rr.Scalars, every, v.shape[1], scalars=_clean(v.reshape(-1)))
+
+    def _send_entity(self, steps: np.ndarray, t: np.ndarray, entity: str, archetype, rows: list, per_row: int,
+                     **fields) -> None:
+        """``rows`` (indices into the batch's ``steps`` and ``t``) of ``entity``, ``per_row``
+        instances each: ``fields`` hold all rows' instances one after the other (arrays or arrow arrays)."""
+        rr.send_columns(entity, indexes=[rr.TimeColumn("step", sequence=steps[rows]),
+                                         rr.TimeColumn("sim_time", duration=t[rows])],
+                        columns=archetype.columns(**fields).partition(np.full(len(rows), per_row)), recording=self.rec)
 
     def on_end(self, result=None, error: BaseException | None = None) -> None:
         """Mark the recording complete (or partial: <error>), flush and close."""
@@ -185,8 +229,10 @@ class RerunObserver:
             return
         self.closed = True
         try:
-            if self._pending:
+            try:
                 self._send()
+            finally:
+                self._worker.close()
             if error is not None:
                 self.rec.log("events", rr.TextLog(f"run failed: {_one_line(error)}",
                                                   level=rr.TextLogLevel.ERROR))
@@ -261,43 +307,6 @@ class RerunObserver:
                 labels=[f"switch {k}" for k in range(len(switch))]), static=True)
 
     # -- per step ------------------------------------------------------------------
-    def _log_poses(self, state: np.ndarray) -> None:
-        xy = state[:, :2]
-        heading = self.heading_length * np.column_stack([np.cos(state[:, 2]), np.sin(state[:, 2])])
-        self._queue("world/craft/pose", rr.Points2D, positions=xy.copy())
-        self._queue("world/craft/heading", rr.Arrows2D, origins=xy.copy(), vectors=heading)
-        if self._prev_xy is not None and self._prev_xy.shape == xy.shape:
-            segments = np.stack([self._prev_xy, xy], axis=1)
-            self._queue("world/craft/trail", rr.LineStrips2D, strips=_strips(segments))
-        self._prev_xy = xy.copy()
-
-    def _log_horizons(self, horizon: np.ndarray) -> None:
-        if horizon.ndim == 3 and horizon.shape[-1] == 2 and horizon.shape[1] >= 2:
-            self._queue("world/craft/horizon", rr.LineStrips2D, strips=_strips(horizon))
-
-    def _log_formation(self, xy: np.ndarray) -> None:
-        order = self._order if self._order and len(self._order) == len(xy) - 1 else list(range(1, len(xy)))
-        if len(order) >= 2:
-            ring = xy[order + order[:1]]
-            self._queue("world/formation", rr.LineStrips2D, strips=_strips(ring[None]))
-
-    def _log_scalars(self, data, state: np.ndarray) -> None:
-        def log(entity, values):
-            self._queue(entity, rr.Scalars, scalars=values)
-        log("plots/solve_time", _clean(data.solve_time))
-        log("plots/iterations", _clean(data.iterations))
-        log("plots/objective", _clean(data.objective))
-        log("plots/s_c", _clean(data.s_c))
-        log("plots/solver_ok", 1.0 if data.solver_ok else 0.0)
-        for key, value in (data.timing or {}).items():
-            log(f"plots/timing/{key}", _clean(value))
-        inputs = np.asarray(data.inputs, dtype=float).reshape(len(state), -1)
-        values = {"lat_err": data.lat_err, "formation_err": data.formation_err, "ekc": data.ekc,
-                  "speed/u": state[:, 3], "speed/u_r": data.u_r, "speed/u_rf": data.u_rf,
-                  "inputs/tau1": inputs[:, 0], "inputs/tau2": inputs[:, 1]}
-        for entity in _PER_CRAFT:
-            log(f"plots/{entity}", _clean(values[entity]))
-
     def _log_events(self, data, names: list[str]) -> None:
         mode = str(data.mode)
         if mode != self._mode:
@@ -362,10 +371,15 @@ def _strips(points: np.ndarray):
     return pa.ListArray.from_arrays(pa.array(np.arange(0, n * m + 1, m, dtype=np.int32)), inner, type=T)
 
 
+def _horizon(data) -> np.ndarray:
+    return np.asarray(data.horizon_xy, dtype=float)
+
+
 def _clean(values):
     """Float array (or float) with non-finite values replaced by NaN (rerun shows gaps)."""
     arr = np.asarray(values, dtype=float)
-    arr = np.where(np.isfinite(arr), arr, np.nan)
+    if not np.isfinite(arr).all():
+        arr = np.where(np.isfinite(arr), arr, np.nan)
     return arr if arr.ndim else float(arr)
 
 

@@ -116,8 +116,8 @@ class _MPC:
                 xs, Us = None, None
                 mode, inputs = BRAKING, braking(state, self.vp)
         inputs = self._clip(inputs)
-        hxy = (functools.partial(self.horizon_xy, node_pos, xs) if xs is not None
-               else functools.partial(np.repeat, state[:, None, :2], self.ocp.N, 1))
+        hxy = (functools.partial(self.horizon_xy, node_pos, xs.copy()) if xs is not None    # made when drawn, later
+               else functools.partial(np.repeat, state[:, None, :2].copy(), self.ocp.N, 1))
         t2 = time.perf_counter()
         return Plan(inputs=inputs, horizon=hxy, ok=ok, mode=mode, iterations=res.iterations,
                     solve_time=res.solve_time, objective=res.f if np.isfinite(res.f) else float("nan"),

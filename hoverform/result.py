@@ -14,6 +14,8 @@ off, solver_failure, fallback, braking, stalled, domain).
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -38,7 +40,8 @@ STEP_COLUMNS = (
 class StepData:
     """Everything known after one control step (arrays over craft, V_c first).
 
-    ``horizon_xy``: predicted positions (n_craft, N, 2) in the inertial frame.
+    ``horizon_xy``: predicted positions (n_craft, N, 2) in the inertial frame, made from
+    ``horizon`` (the array itself, or what makes it: only an observer that draws it pays).
     """
 
     step: int
@@ -53,7 +56,7 @@ class StepData:
     lat_err: np.ndarray
     ekc: np.ndarray
     formation_err: np.ndarray
-    horizon_xy: np.ndarray
+    horizon: np.ndarray | Callable[[], np.ndarray]
     solve_time: float
     iterations: int
     solver_ok: bool
@@ -63,6 +66,10 @@ class StepData:
     timing: dict = field(default_factory=dict)   # t_params, t_solve, t_extract (s)
     solver_result: str = "none"                  # see STEP_COLUMNS
     events: list = field(default_factory=list)
+
+    @functools.cached_property
+    def horizon_xy(self) -> np.ndarray:
+        return self.horizon() if callable(self.horizon) else self.horizon
 
 
 class Observer(Protocol):

@@ -35,7 +35,7 @@ def _step(k: int) -> StepData:
         inputs=np.column_stack([np.full(n, 1.35), np.full(n, 0.01)]),
         d_ref=np.array([0, 0, 0.3, -0.3]), u_r=np.full(n, 0.3), u_rf=np.full(n, 0.31),
         lat_err=np.full(n, 0.001 * k), ekc=np.full(n, 0.002), formation_err=np.full(n, 0.003),
-        horizon_xy=horizon, solve_time=0.05 + 0.01 * k, iterations=7, solver_ok=True,
+        horizon=horizon, solve_time=0.05 + 0.01 * k, iterations=7, solver_ok=True,
         objective=0.1, mode="track" if k < 3 else "slow",
         timing={"t_params": 1e-4, "t_solve": 0.05, "t_extract": 1e-4}, events=events)
 
