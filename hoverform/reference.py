@@ -336,45 +336,56 @@ class References:
 
     # -- look-up -------------------------------------------------------------------
     def _weights(self, s, craft: np.ndarray | None = None):
-        """(row, node, fraction) of a look-up at own arc lengths s (n_craft, ...), the same for
-        every table: held constant past the tables' ends. The node below s is the uniform one
-        below it plus the breaks before it (``_tabulate``): found without a search per craft."""
+        """(flat index of the node below s in a table, fraction) of a look-up at own arc lengths s
+        (n_craft, ...), the same for every table: held constant past the tables' ends. The node
+        below s is the uniform one below it plus the breaks before it (``_tabulate``): found
+        without a search per craft. Flat indices: ``take`` gathers 3x faster than [row, node]."""
         s = np.asarray(s, float)
-        r, lo, top, shift, first = self._rows(craft, s.ndim)
+        lo, top, shift, first, row, row_around = self._rows(craft, s.ndim)
         x = np.minimum(np.maximum(s, lo), top)        # np.clip, without its wrapper's cost
         i = np.minimum(((x - lo) / self.grid).astype(int), self.M - 2)
         before = np.searchsorted(self._flat_breaks, x + shift, side="left") - first
-        j = i + before
         # nodes j and j + 1 without a stored node table: the last node below x is the larger of
         # the uniform node i and the break before x, the next one the smaller of the two after
-        x0 = np.maximum(lo + self.grid * i, self._around[r, before])
-        x1 = np.minimum(lo + self.grid * (i + 1), self._around[r, before + 1])
+        a = row_around + before
+        around = self._flat("_around")
+        x0 = np.maximum(lo + self.grid * i, around.take(a))
+        x1 = np.minimum(lo + self.grid * (i + 1), around.take(a + 1))
         dx = x1 - x0
         f = np.where(dx > 0.0, (x - x0) / np.where(dx > 0.0, dx, 1.0), 0.0)
-        return r, j, f
+        return row + i + before, f
 
     def _rows(self, craft, ndim: int):
-        """(rows, their s_lo, last uniform node, band shift, first break's index), shaped for s of
-        ``ndim`` dimensions; kept for every craft (craft None), the look-up of every step."""
+        """(s_lo, last uniform node, band shift, first break's index, flat start of the row in a
+        table and in ``_around``) of the rows, shaped for s of ``ndim`` dimensions; kept for every
+        craft (craft None), the look-up of every step."""
         every = self.__dict__.setdefault("_rows_every", {})      # ndim -> the rows of every craft
         if craft is None and ndim in every:
             return every[ndim]
         rows = np.arange(len(self.s_lo)) if craft is None else np.asarray(craft)
         shape = (-1,) + (1,) * (ndim - 1)
         lo, r = self.s_lo[rows].reshape(shape), rows.reshape(shape)
-        out = r, lo, lo + self.grid * (self.M - 1), self._row_shift(r), r * self.breaks.shape[1]
+        out = (lo, lo + self.grid * (self.M - 1), self._row_shift(r), r * self.breaks.shape[1],
+               r * self.d_exact.shape[1], r * self._around.shape[1])
         if craft is None:
             every[ndim] = out
         return out
 
+    def _flat(self, name: str) -> np.ndarray:
+        """Table ``name`` as one flat array (a view; kept)."""
+        flat = self.__dict__.setdefault("_flats", {})
+        if name not in flat:
+            flat[name] = np.ascontiguousarray(getattr(self, name)).reshape(-1)
+        return flat[name]
+
     def _interpolate(self, name: str, weights) -> np.ndarray:
         """Table ``name`` linearly interpolated with ``weights`` (``_weights``)."""
-        r, j, f = weights
+        k, f = weights
         if name == "kappa":
-            seg, kappas = self.segment, self.path.segment_curvatures
-            return kappas[seg[r, j]] * (1.0 - f) + kappas[seg[r, j + 1]] * f
-        table = getattr(self, name)
-        return table[r, j] * (1.0 - f) + table[r, j + 1] * f
+            seg, kappas = self._flat("segment"), self.path.segment_curvatures
+            return kappas.take(seg.take(k)) * (1.0 - f) + kappas.take(seg.take(k + 1)) * f
+        table = self._flat(name)
+        return table.take(k) * (1.0 - f) + table.take(k + 1) * f
 
     def _lookup(self, name: str, s: np.ndarray, craft: np.ndarray | None = None) -> np.ndarray:
         """Per-craft table ``name`` linearly interpolated at own arc lengths s (n_craft, ...)."""
