@@ -78,10 +78,10 @@ class RerunObserver:
     """Observer writing one run to ``path`` (and a viewer when ``viewer``).
 
     Per-craft data are logged as one batch per entity (instance i = craft i,
-    V_c first); BATCH steps are kept and sent as columns, one ``send_columns``
-    call per entity (a viewer sees them BATCH steps late), so the cost per step
-    is nearly the same for 3 or 1000 craft; names, colours and sizes are logged
-    once, static. Text (events, the updater's mode) is logged as it comes.
+    V_c first); up to BATCH steps, or LAG s of them, are kept and sent as columns,
+    one ``send_columns`` call per entity (a viewer sees them that late); names,
+    colours and sizes are logged once, static. Text (events, the updater's mode)
+    is logged as it comes.
     ``heading_length``: length (m) of the heading arrows; ``flush_timeout`` (s) bounds the final flush (a
     viewer that went away). The stream is opened on construction; :meth:`on_end`
     closes it, is idempotent, and marks the recording complete or partial.
@@ -198,10 +198,9 @@ class RerunObserver:
     def _send_scalars(self, send, data: list, X: np.ndarray) -> None:
         B, n = X.shape[:2]
         every = list(range(B))
-        for entity, values in (("solve_time", [d.solve_time for d in data]), ("iterations", [d.iterations for d in data]),
-                               ("objective", [d.objective for d in data]), ("s_c", [d.s_c for d in data]),
-                               ("solver_ok", [1.0 if d.solver_ok else 0.0 for d in data])):
-            send(f"plots/{entity}", rr.Scalars, every, 1, scalars=_clean(np.asarray(values, dtype=float)))
+        for entity in ("solve_time", "iterations", "objective", "s_c", "solver_ok"):
+            values = np.array([float(getattr(d, entity)) for d in data])
+            send(f"plots/{entity}", rr.Scalars, every, 1, scalars=_clean(values))
         keys = list(dict.fromkeys(k for d in data for k in (d.timing or {})))
         for key in keys:
             rows = [k for k, d in enumerate(data) if key in (d.timing or {})]
