@@ -91,10 +91,12 @@ def body_accel(u, v, r, tau1, tau2, p: VehicleParams) -> tuple:
 
 def rates_np(x: np.ndarray, U: np.ndarray, p: VehicleParams) -> np.ndarray:
     """Time derivative of states ``x`` (..., 6) under inputs ``U`` (..., 2); NumPy, vectorised."""
-    _, _, psi, u, v, r = np.moveaxis(x, -1, 0)
-    t1, t2 = np.moveaxis(U, -1, 0)
+    psi, u, v, r = x[..., 2], x[..., 3], x[..., 4], x[..., 5]
     c, s = np.cos(psi), np.sin(psi)
-    return np.stack([u * c - v * s, u * s + v * c, r, *body_accel(u, v, r, t1, t2, p)], axis=-1)
+    out = np.empty(x.shape)          # filled column by column (np.moveaxis and np.stack cost more than the sums)
+    out[..., 0], out[..., 1], out[..., 2] = u * c - v * s, u * s + v * c, r
+    out[..., 3], out[..., 4], out[..., 5] = body_accel(u, v, r, U[..., 0], U[..., 1], p)
+    return out
 
 
 def rates_ca(x, U, p: VehicleParams):
