@@ -25,6 +25,7 @@ import shutil
 import subprocess
 import tempfile
 import warnings
+import weakref
 from pathlib import Path
 from typing import Callable
 
@@ -237,6 +238,18 @@ def _unsupported(fn: ca.Function) -> str | None:
     return None if op is None else f"{fn.name()}: instruction {op} has no lanes"
 
 
+_READ: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _read(fn: ca.Function) -> tuple[str | None, str]:
+    """(``_unsupported(fn)``, fn's serialization): read once a function, which ``prepare`` and
+    then ``batched`` both make (0.1-0.2 s for the fused linearisation)."""
+    if fn not in _READ:
+        why = _unsupported(fn)
+        _READ[fn] = why, ("" if why is not None else fn.serialize())
+    return _READ[fn]
+
+
 def _literal(c: float) -> str:
     return "INFINITY" if c == math.inf else "(-INFINITY)" if c == -math.inf else "NAN" if c != c else c.hex()
 
@@ -347,11 +360,12 @@ class LaneFunction:
         """``fn`` on n blocks in lanes, or None where it has no lanes (Unsupported) or fails to
         compile; with ``wait`` false, None after starting its compiler (``prepare``)."""
         lanes = min(LANES, 1 << int(math.log2(n)))
-        if _unsupported(fn) is not None:
+        why, serialized = _read(fn)
+        if why is not None:
             return None      # checked without writing the source
         # the library is named by fn itself and by this emitter's code, not by the source: a
         # library compiled before is loaded without writing its 20 000 lines again
-        key = f"{fn.serialize()} {lanes} {sorted(set(shared))} {_EMITTER}"
+        key = f"{serialized} {lanes} {sorted(set(shared))} {_EMITTER}"
         parts = min(os.cpu_count() or 1, 1 + fn.n_instructions() // PART)
         lib = _compile(f"{fn.name()}_lanes{lanes}", key, lambda: lanes_source(fn, lanes, shared), LANE_FLAGS,
                        fallback="CasADi's map", wait=wait, parts=parts)
