@@ -203,6 +203,9 @@ def test_a_large_streamed_run_keeps_its_shape():
     a, b = hoverform.run(cfg), hoverform.run(cfg, sink=sink)
     assert len(sink.blocks) >= 1 and sum(map(len, sink.blocks)) == len(a.steps) == 60 * 257
     assert a.summary["formation_err_max_m"] == b.summary["formation_err_max_m"] < 0.05
+    # the least separation from the slot pairs, as from a k-d tree over the whole table
+    per = metrics.reduce_steps(a.steps)
+    assert a.summary["min_separation_m"] == pytest.approx(float(per.min_sep.min()), rel=1e-12)
 
 
 @settings(max_examples=40, deadline=None)
