@@ -192,7 +192,7 @@ class RerunObserver:
                 send("world/craft/horizon", rr.LineStrips2D, [k], len(hor[k]), strips=_strips(hor[k]))
         ring = order if order and len(order) == n - 1 else list(range(1, n))
         if len(ring) >= 2:
-            send("world/formation", rr.LineStrips2D, every, 1, strips=_strips(xy[:, ring + ring[:1]]))
+            send("world/formation", rr.LineStrips2D, every, 1, strips=_strips(xy[:, np.array(ring + ring[:1])]))
         self._send_scalars(send, data, X)
 
     def _send_scalars(self, send, data: list, X: np.ndarray) -> None:

@@ -5,6 +5,8 @@ Craft 0 is V_c (virtual: excluded from errors and separations).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
 
@@ -74,8 +76,9 @@ class Separation:
         if not reach <= 2.0 * r0:          # (NaN too) the nearest pair may lie beyond the pairs kept
             return min_separation(pos)
         k = int(np.searchsorted(rho, reach, side="right"))
-        d = pos[i[:k]] - pos[j[:k]]
-        return float(np.sqrt((d * d).sum(axis=1).min()))
+        i, j, x, y = i[:k], j[:k], pos[:, 0], pos[:, 1]
+        dx, dy = x.take(i) - x.take(j), y.take(i) - y.take(j)
+        return math.sqrt(float((dx * dx + dy * dy).min()))      # sqrt is monotone: that of the least
 
 
 def settle_length(s: np.ndarray, err: np.ndarray, bound: float = BOUND) -> float:
