@@ -62,6 +62,8 @@ _PALETTE = (
 _VC_COLOR = (60, 60, 60)
 BATCH = 64      # steps kept at most before they go to the recording, one send_columns call an entity
 LAG = 2.0       # s (wall time): a batch goes sooner when its first step is this old (a live viewer's lag)
+THREAD_CRAFT = 256   # craft from which a step's horizons are made on the observer's thread: for 4 craft
+                     # the handing over cost the controller's step more (2.1-2.2 -> 2.4-3.1 ms) than it saved
 _WARN_KINDS = {"failure", "off", "solver_failure", "fallback", "braking", "stalled", "domain"}
 
 
@@ -100,7 +102,7 @@ class RerunObserver:
         self._prev_xy: np.ndarray | None = None
         self._mode: str | None = None
         self._order: list[int] | None = None
-        self._kept: list = []        # (StepData, state, the previous step's positions or None, its horizon's future)
+        self._kept: list = []        # (StepData, state, the previous step's positions or None, its horizon's future or None)
         self._since = 0.0            # time.monotonic() of the batch's first step
         self._worker = Worker("rerun")   # the horizons (bench.worker)
         self.rec = rr.RecordingStream(application_id, recording_id=self.recording_id)
@@ -149,7 +151,8 @@ class RerunObserver:
         self.rec.set_time("sim_time", duration=float(data.t))
         self._log_events(data, names)
         prev = self._prev_xy if self._prev_xy is not None and self._prev_xy.shape == (n, 2) else None
-        horizon = self._worker.submit(_horizon, data)       # path to world: NumPy, off the loop's thread
+        # path to world, NumPy's work: off the loop's thread for many craft, where it lets go of the GIL
+        horizon = self._worker.submit(_horizon, data) if n >= THREAD_CRAFT else None
         self._kept.append((data, state, prev, horizon))
         self._prev_xy = state[:, :2]
         if not self._since:
@@ -181,7 +184,7 @@ class RerunObserver:
         if trail:
             seg = np.stack([np.stack([batch[k][2], xy[k]], axis=1) for k in trail])   # (B', n, 2, 2)
             send("world/craft/trail", rr.LineStrips2D, trail, n, strips=_strips(seg.reshape(-1, 2, 2)))
-        hor = [h.result() for _, _, _, h in batch]
+        hor = [_horizon(d) if h is None else h.result() for d, _, _, h in batch]
         kept = [k for k, h in enumerate(hor) if h.ndim == 3 and h.shape[-1] == 2 and h.shape[1] >= 2]
         shapes = {hor[k].shape for k in kept}
         if len(shapes) == 1:
