@@ -232,9 +232,15 @@ class RerunObserver:
         self.closed = True
         try:
             try:
-                self._send()
-            finally:
-                self._worker.close()
+                try:
+                    self._send()
+                finally:
+                    self._worker.close()
+            except Exception as exc:
+                if error is None:
+                    raise
+                warnings.warn(f"rerun: the last steps of a failed run not logged ({_one_line(exc)})",   # the run's
+                              RuntimeWarning, stacklevel=2)                                             # error is marked
             if error is not None:
                 self.rec.log("events", rr.TextLog(f"run failed: {_one_line(error)}",
                                                   level=rr.TextLogLevel.ERROR))

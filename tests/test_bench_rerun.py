@@ -228,3 +228,27 @@ def test_steps_sent_in_batches_are_every_step_on_both_timelines(tmp_path):
         assert v == pytest.approx([0.05 + 0.01 * k])
         assert t.total_seconds() == pytest.approx(0.2 * k)          # sim_time of the same step
     assert is_complete(path)
+
+
+def test_a_horizon_that_fails_on_the_observers_thread_is_raised_and_the_recording_marked_partial(tmp_path):
+    """Many craft: horizons are made on the observer's thread. One that raises is raised on the
+    loop's thread when its batch is sent; the run's end then marks the recording partial."""
+    from bench.rerun_log import BATCH, THREAD_CRAFT
+
+    n = THREAD_CRAFT
+    obs = RerunObserver(tmp_path / "run.rrd")
+
+    def step(k):
+        d = _step(k)
+        grow = lambda a: np.resize(a, (n,) + np.shape(a)[1:])       # noqa: E731
+        for f in ("state", "path_coords", "inputs", "d_ref", "u_r", "u_rf", "lat_err", "ekc", "formation_err"):
+            setattr(d, f, grow(getattr(d, f)))
+        d.horizon = (lambda: 1 / 0) if k == 3 else grow(d.horizon)
+        return d
+
+    with pytest.raises(ZeroDivisionError):
+        for k in range(BATCH + 1):
+            obs.on_step(step(k))
+    with pytest.warns(RuntimeWarning, match="not logged"):
+        obs.on_end(None, ZeroDivisionError("division by zero"))
+    assert recording_status(tmp_path / "run.rrd").startswith("partial")
