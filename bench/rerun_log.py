@@ -102,7 +102,7 @@ class RerunObserver:
         self._prev_xy: np.ndarray | None = None
         self._mode: str | None = None
         self._order: list[int] | None = None
-        self._kept: list = []        # (StepData, state, the previous step's positions or None, its horizon's future or None)
+        self._kept: list = []        # a step: (StepData, state, previous positions or None, horizon's future or None)
         self._since = 0.0            # time.monotonic() of the batch's first step
         self._worker = Worker("rerun")   # the horizons (bench.worker)
         self.rec = rr.RecordingStream(application_id, recording_id=self.recording_id)
@@ -239,8 +239,9 @@ class RerunObserver:
             except Exception as exc:
                 if error is None:
                     raise
-                warnings.warn(f"rerun: the last steps of a failed run not logged ({_one_line(exc)})",   # the run's
-                              RuntimeWarning, stacklevel=2)                                             # error is marked
+                # the run's own error is the one marked
+                warnings.warn(f"rerun: the last steps of a failed run not logged ({_one_line(exc)})",
+                              RuntimeWarning, stacklevel=2)
             if error is not None:
                 self.rec.log("events", rr.TextLog(f"run failed: {_one_line(error)}",
                                                   level=rr.TextLogLevel.ERROR))

@@ -2,10 +2,11 @@
 blocks (pyarrow's writer) and the rerun log's horizons (NumPy's loops).
 
 On a second core a block is written while the loop steps on. Work that holds the GIL
-(rerun's own conversions) stays on the loop's thread: there it would take the GIL from the
-controller (at 1024 members the steps a rerun batch overlapped took 5-11 ms longer). One task is in flight at a time:
-:meth:`Worker.submit` first waits for the one before it (and raises its error),
-so memory holds at most the block being written and the one being filled.
+(rerun's own conversions) stays on the loop's thread: on this one it took the GIL from
+the controller (at 1024 members the steps a rerun batch overlapped took 5-11 ms longer).
+One task is in flight at a time: :meth:`Worker.submit` first waits for the one before
+it (and raises its error), so memory holds at most the block being written and the one
+being filled.
 """
 
 from __future__ import annotations
