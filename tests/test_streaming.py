@@ -230,7 +230,6 @@ def test_least_separation_from_the_slots_matches_all_pairs(n, seed, scale, grid)
     d[np.diag_indices(n)] = np.inf
     sep = metrics.Separation(offsets)
     assert sep(pos, err) == pytest.approx(d.min(), rel=1e-12, abs=1e-15)
-    assert sep(pos, err) == pytest.approx(d.min(), rel=1e-12, abs=1e-15)     # the pairs kept, again
 
 
 def test_least_separation_from_the_slots_measures_only_near_pairs(monkeypatch):
