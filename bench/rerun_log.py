@@ -231,17 +231,7 @@ class RerunObserver:
             return
         self.closed = True
         try:
-            try:
-                try:
-                    self._send()
-                finally:
-                    self._worker.close()
-            except Exception as exc:
-                if error is None:
-                    raise
-                # the run's own error is the one marked
-                warnings.warn(f"rerun: the last steps of a failed run not logged ({_one_line(exc)})",
-                              RuntimeWarning, stacklevel=2)
+            self._send_last(error)
             if error is not None:
                 self.rec.log("events", rr.TextLog(f"run failed: {_one_line(error)}",
                                                   level=rr.TextLogLevel.ERROR))
@@ -257,6 +247,20 @@ class RerunObserver:
             self._shutdown()
 
     close = on_end
+
+    def _send_last(self, error: BaseException | None) -> None:
+        """The steps still kept, then the horizons' thread ended. At the end of a failed run a
+        batch that cannot be logged is warned of: the run's own error is the one marked."""
+        try:
+            try:
+                self._send()
+            finally:
+                self._worker.close()
+        except Exception as exc:
+            if error is None:
+                raise
+            warnings.warn(f"rerun: the last steps of a failed run not logged ({_one_line(exc)})",
+                          RuntimeWarning, stacklevel=3)
 
     def __enter__(self):
         return self
