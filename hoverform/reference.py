@@ -158,12 +158,13 @@ class References:
         self._start = self.s_of_sigma[:, start].copy(), d_of_sigma[:, start].copy()
         self._reference_sd = [(s[v][::REFERENCE_STEP].copy(), d[v][::REFERENCE_STEP].copy())   # not views
                               for s, d, v in zip(self.s_of_sigma, d_of_sigma, valid)]
+        self._count_breaks()
         self._freeze()
 
     def _freeze(self) -> None:
         """Make every table read-only: they may be shared by several runs (``build``)."""
-        _read_only(self.sigma, self.s_of_sigma, self.offsets, self.s_lo, self.breaks, self._flat_breaks,
-                   self._around, self.d_exact, self.u_r, self.segment, *self._start,
+        _read_only(self.sigma, self.s_of_sigma, self.offsets, self.s_lo, self.breaks, self.breaks_below,
+                   self._flat_breaks, self._around, self.d_exact, self.u_r, self.segment, *self._start,
                    *(a for sd in self._reference_sd for a in sd), *(a for kn in self._approx_knots for a in kn),
                    *(() if self._d_approx is None else (self._d_approx,)))
 
@@ -199,6 +200,7 @@ class References:
             for name in ("reference", "knots"))
         self._d_approx = arrays.get("d_approx")
         self.d_ref = self.d_exact if cfg.offset == "exact" else self.d_approx
+        self._count_breaks()
         self._freeze()
         return self
 
@@ -338,38 +340,59 @@ class References:
     def _weights(self, s, craft: np.ndarray | None = None):
         """(flat index of the node below s in a table, fraction) of a look-up at own arc lengths s
         (n_craft, ...), the same for every table: held constant past the tables' ends. The node
-        below s is the uniform one below it plus the breaks before it (``_tabulate``): found
-        without a search per craft. Flat indices: ``take`` gathers 3x faster than [row, node]."""
+        below s is the uniform one below it plus the breaks before it (``_tabulate``), found
+        without a search: ``breaks_below`` counts them at each uniform node, and only a look-up
+        in a cell that holds a break (or one that rounding put beside its cell) searches the
+        craft's breaks (``_searched``). Flat indices, on flat operands: ``take`` gathers 3x
+        faster than [row, node], and NumPy's loops over (n, 1) against (n, k) are short."""
         s = np.asarray(s, float)
-        lo, top, shift, first, row, row_around = self._rows(craft, s.ndim)
-        x = np.minimum(np.maximum(s, lo), top)        # np.clip, without its wrapper's cost
+        lo, top, rows = self._rows(craft, s[0].size if s.ndim > 1 else 1)
+        x = np.minimum(np.maximum(s.reshape(-1), lo), top)        # np.clip, without its wrapper's cost
         i = np.minimum(((x - lo) / self.grid).astype(int), self.M - 2)
-        before = np.searchsorted(self._flat_breaks, x + shift, side="left") - first
-        # nodes j and j + 1 without a stored node table: the last node below x is the larger of
-        # the uniform node i and the break before x, the next one the smaller of the two after
-        a = row_around + before
+        x0, x1 = lo + self.grid * i, lo + self.grid * (i + 1)      # the uniform nodes either side
+        cell = rows * self.M + i
+        below = self._flat("breaks_below")
+        before = below.take(cell)
+        k, f = rows * self.d_exact.shape[1] + i + before, (x - x0) / (x1 - x0)
+        odd = (below.take(cell + 1) != before) | (x < x0) | (x > x1)
+        if odd.any():
+            at = np.flatnonzero(odd)
+            k[at], f[at] = self._searched(x[at], rows[at], i[at], x0[at], x1[at])
+        return k.reshape(s.shape), f.reshape(s.shape)
+
+    def _searched(self, x, rows, i, x0, x1):
+        """``_weights`` of flat look-ups x (clipped) by a search of each craft's breaks: the node
+        below x is the larger of the uniform node below it (x0, of index i) and the break
+        before x, the next one the smaller of the uniform node x1 and the break after x."""
+        before = (np.searchsorted(self._flat_breaks, x + self._row_shift(rows), side="left")
+                  - rows * self.breaks.shape[1])
+        a = rows * self._around.shape[1] + before      # (-inf, breaks, +inf): the breaks either side
         around = self._flat("_around")
-        x0 = np.maximum(lo + self.grid * i, around.take(a))
-        x1 = np.minimum(lo + self.grid * (i + 1), around.take(a + 1))
+        x0, x1 = np.maximum(x0, around.take(a)), np.minimum(x1, around.take(a + 1))
         dx = x1 - x0
         f = np.where(dx > 0.0, (x - x0) / np.where(dx > 0.0, dx, 1.0), 0.0)
-        return row + i + before, f
+        return rows * self.d_exact.shape[1] + i + before, f
 
-    def _rows(self, craft, ndim: int):
-        """(s_lo, last uniform node, band shift, first break's index, flat start of the row in a
-        table and in ``_around``) of the rows, shaped for s of ``ndim`` dimensions; kept for every
-        craft (craft None), the look-up of every step."""
-        every = self.__dict__.setdefault("_rows_every", {})      # ndim -> the rows of every craft
-        if craft is None and ndim in every:
-            return every[ndim]
-        rows = np.arange(len(self.s_lo)) if craft is None else np.asarray(craft)
-        shape = (-1,) + (1,) * (ndim - 1)
-        lo, r = self.s_lo[rows].reshape(shape), rows.reshape(shape)
-        out = (lo, lo + self.grid * (self.M - 1), self._row_shift(r), r * self.breaks.shape[1],
-               r * self.d_exact.shape[1], r * self._around.shape[1])
+    def _rows(self, craft, cols: int):
+        """(s_lo, last uniform node, craft) of every flat look-up, for ``cols`` look-ups a craft of
+        rows ``craft``; kept for every craft (craft None), the look-up of every step."""
+        every = self.__dict__.setdefault("_rows_every", {})      # cols -> the rows of every craft
+        if craft is None and cols in every:
+            return every[cols]
+        rows = np.repeat(np.arange(len(self.s_lo)) if craft is None else np.asarray(craft), cols)
+        lo = self.s_lo[rows]
+        out = lo, lo + self.grid * (self.M - 1), rows
         if craft is None:
-            every[ndim] = out
+            every[cols] = out
         return out
+
+    def _count_breaks(self) -> None:
+        """``breaks_below`` (n_craft, M): how many of a craft's breaks lie below each of its
+        uniform nodes, s_lo + grid i as ``_weights`` computes them."""
+        self.breaks_below = np.empty((len(self.s_lo), self.M), np.min_scalar_type(self.breaks.shape[1]))
+        uniform = self.grid * np.arange(self.M)
+        for k, lo in enumerate(self.s_lo):
+            self.breaks_below[k] = np.searchsorted(self.breaks[k], lo + uniform, side="left")
 
     def _flat(self, name: str) -> np.ndarray:
         """Table ``name`` as one flat array (a view; kept)."""

@@ -207,6 +207,33 @@ def test_look_up_without_a_node_table_is_the_interpolation_between_the_craft_nod
         np.testing.assert_array_equal(refs.kappa[k, :len(nodes)], sides)
 
 
+def test_breaks_counted_at_the_uniform_nodes_give_the_searched_look_up(coarse):
+    """``breaks_below`` is each craft's count of breaks below each uniform node (brute force),
+    and the look-up that reads it equals, index and bits, the one that searches the breaks for
+    every query (``_searched``): at random lengths, past both ends, at the uniform nodes and
+    the breaks and one ulp either side of them."""
+    refs = coarse.refs
+    n, M = len(refs.s_lo), refs.M
+    for k in range(n):
+        uniform = refs.s_lo[k] + refs.grid * np.arange(M)
+        np.testing.assert_array_equal(refs.breaks_below[k], (refs.breaks[k][None, :] < uniform[:, None]).sum(axis=1))
+    rng = np.random.default_rng(3)
+    top = refs.s_lo + refs.grid * (M - 1)
+    nodes = refs.s_lo[:, None] + refs.grid * rng.integers(0, M, (n, 40))
+    brk = refs.breaks[:, rng.integers(0, refs.breaks.shape[1], 40)]
+    s = np.concatenate([refs.s_lo[:, None] + rng.uniform(-0.1, 1.1, (n, 200)) * (top - refs.s_lo)[:, None],
+                        nodes, np.nextafter(nodes, -np.inf), np.nextafter(nodes, np.inf),
+                        brk, np.nextafter(brk, -np.inf), np.nextafter(brk, np.inf)], axis=1)
+    k, f = refs._weights(s)
+    lo, top_, rows = refs._rows(None, s.shape[1])
+    x = np.clip(s.ravel(), lo, top_)
+    i = np.minimum(((x - lo) / refs.grid).astype(int), M - 2)
+    k_all, f_all = refs._searched(x, rows, i, lo + refs.grid * i, lo + refs.grid * (i + 1))
+    np.testing.assert_array_equal(k.ravel(), k_all)
+    np.testing.assert_array_equal(f.ravel().view(np.int64), f_all.view(np.int64))
+    assert 0 < np.count_nonzero(refs.breaks_below[rows, i + 1] != refs.breaks_below[rows, i]) < len(x)   # both ways
+
+
 def test_the_last_tables_are_reused_for_equal_inputs_only_and_are_read_only():
     """validate twice with equal configs (new objects) builds the tables once; a change
     that moves the reference (u_ref) builds new ones; nothing can write to shared tables."""
