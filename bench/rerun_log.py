@@ -220,10 +220,14 @@ class RerunObserver:
     def _send_entity(self, steps: np.ndarray, t: np.ndarray, entity: str, archetype, rows: list, per_row: int,
                      **fields) -> None:
         """``rows`` (indices into the batch's ``steps`` and ``t``) of ``entity``, ``per_row``
-        instances each: ``fields`` hold all rows' instances one after the other (arrays or arrow arrays)."""
+        instances each: ``fields`` hold all rows' instances one after the other (arrays or arrow arrays).
+        The archetype's batches are partitioned once, into the rows: its ``columns`` first makes
+        one partition an instance (2.5 of 2.6 ms for 64 steps of 1025 scalars), then the same columns."""
+        lengths = np.full(len(rows), per_row)
         rr.send_columns(entity, indexes=[rr.TimeColumn("step", sequence=steps[rows]),
                                          rr.TimeColumn("sim_time", duration=t[rows])],
-                        columns=archetype.columns(**fields).partition(np.full(len(rows), per_row)), recording=self.rec)
+                        columns=[b.partition(lengths) for b in archetype.from_fields(**fields).as_component_batches()],
+                        recording=self.rec)
 
     def on_end(self, result=None, error: BaseException | None = None) -> None:
         """Mark the recording complete (or partial: <error>), flush and close."""
