@@ -289,11 +289,19 @@ def run_info(su) -> dict:
 
 def _step_data(su, m: Measured, coords, inputs, factor, err: Errors, plan: Plan | None, mode: str,
                events: list) -> StepData:
-    """The step's record (after its inputs are known: what only the record needs is computed here)."""
-    s = coords[:, 0]
-    u_r = su.refs.u_r_at(su.refs.slot_s_at(m.s_c)[:, None])[:, 0]    # each slot's reference speed
-    d_ref, d_exact = su.refs.tables_at(s[:, None], "d_ref", "d_exact")
-    d_ref, lat = d_ref[:, 0], coords[:, 1] - d_exact[:, 0]
+    """The step's record (after its inputs are known: what only the record needs is computed here).
+    The tables now are the plan's (``Plan.reference``) where it read them at these s: the same
+    values, read while the tables' rows were in the cache (at 1024 members 0.5-1 ms a step less)."""
+    s, ref = coords[:, 0], plan.reference if plan is not None else None
+    if ref is None:
+        u_r = su.refs.u_r_at(su.refs.slot_s_at(m.s_c)[:, None])[:, 0]    # each slot's reference speed
+    else:
+        u_r = ref["u_r"]
+    if ref is not None and np.array_equal(ref["s"], s):     # not with noise: the record's s are the true ones
+        d_ref, d_exact = ref["d_ref"], ref["d_exact"]
+    else:
+        d_ref, d_exact = (v[:, 0] for v in su.refs.tables_at(s[:, None], "d_ref", "d_exact"))
+    lat = coords[:, 1] - d_exact
     N = su.cfg.mpc.n_points
     return StepData(
         step=m.step, t=m.t, s_c=m.s_c, state=m.state.copy(), path_coords=coords, inputs=inputs,

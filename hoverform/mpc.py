@@ -59,6 +59,8 @@ class Plan:
     result: str = CONVERGED     # converged | unconverged (stopped at a limit) | failed
     rescued: bool = False       # the first solve failed; the second (cold start, or the full NLP for an RTI) solved the step
     stalled: np.ndarray | None = None   # craft lifted to the minimum progress speed (spatial)
+    reference: dict | None = None       # (spatial) the tables now, read with the parameters: d_ref and d_exact
+                                        # at each craft's measured s ("s"), u_r at its slot, (n,) each
 
     @functools.cached_property
     def horizon_xy(self) -> np.ndarray:
@@ -203,15 +205,21 @@ class SpatialMPC(_MPC):
 
     def control(self, t: float, state: np.ndarray, coords: np.ndarray, factor: np.ndarray) -> Plan:
         t_start = time.perf_counter()
-        H, coll = self.mpc.horizon, self.ocp.coll
-        s_nodes = np.minimum(coords[:, :1] + (coll.tau + 1.0) * H / 2.0, self.s_max)
-        # speeds are read along each slot's own horizon (see References.slot_s_at)
-        s_slot = self.refs.slot_s_at(coords[0, 0])[:, None] + (s_nodes - coords[:, :1])
-        N = s_nodes.shape[1]       # one look-up for both: kappa, d_ref at the nodes; u_r at the slots
-        kap, dref, ur = self.refs.tables_at(np.concatenate([s_nodes, s_slot], axis=1), "kappa", "d_ref", "u_r")
-        kap, dref = kap[:, :N], dref[:, :N]
+        H, coll, refs = self.mpc.horizon, self.ocp.coll, self.refs
+        s_now, slot = coords[:, :1], refs.slot_s_at(coords[0, 0])[:, None]
+        s_nodes = np.minimum(s_now + (coll.tau + 1.0) * H / 2.0, self.s_max)
+        s_slot = slot + (s_nodes - s_now)      # speeds are read along each slot's own horizon (slot_s_at)
+        N = s_nodes.shape[1]
+        # one look-up, by columns: the nodes and the craft now (kappa, d_ref), its slot's nodes and
+        # the slot now (u_r); the values now are the record's (Plan.reference)
+        w = refs.weights(np.concatenate([s_nodes, s_now, s_slot, slot], axis=1))
+        kap, dref = refs.interpolate("kappa", w, slice(0, N)), refs.interpolate("d_ref", w, slice(0, N + 1))
+        ur = refs.interpolate("u_r", w, slice(N + 1, None))
+        reference = {"s": s_now[:, 0], "d_ref": dref[:, N], "u_r": ur[:, N],
+                     "d_exact": refs.interpolate("d_exact", w, slice(N, N + 1))[:, 0]}
+        dref = dref[:, :N]
         xi0, self.stalled = self.initial_xi(state, coords, kap[:, 0])
-        uref = ur[:, N:] * factor[:, None]
+        uref = ur[:, :N] * factor[:, None]
         p = self.ocp.params(xi0, kap, dref, uref)
         shifted = self._shifted(s_nodes, H)      # the warm guess, and the fallback plan either way
         if shifted is not None:
@@ -221,7 +229,7 @@ class SpatialMPC(_MPC):
         t_params = time.perf_counter() - t_start
         res = self._solve(p, x0, (lambda: self.cold_guess(xi0, uref)) if warm else None)
         plan = self._finish(res, t_params, s_nodes, shifted, state)
-        plan.stalled = self.stalled.copy()
+        plan.stalled, plan.reference = self.stalled.copy(), reference
         return plan
 
     def cold_guess(self, xi0: np.ndarray, uref: np.ndarray) -> np.ndarray:

@@ -337,7 +337,7 @@ class References:
         return u_c * g
 
     # -- look-up -------------------------------------------------------------------
-    def _weights(self, s, craft: np.ndarray | None = None):
+    def weights(self, s, craft: np.ndarray | None = None):
         """(flat index of the node below s in a table, fraction) of a look-up at own arc lengths s
         (n_craft, ...), the same for every table: held constant past the tables' ends. The node
         below s is the uniform one below it plus the breaks before it (``_tabulate``), found
@@ -361,7 +361,7 @@ class References:
         return k.reshape(s.shape), f.reshape(s.shape)
 
     def _searched(self, x, rows, i, x0, x1):
-        """``_weights`` of flat look-ups x (clipped) by a search of each craft's breaks: the node
+        """``weights`` of flat look-ups x (clipped) by a search of each craft's breaks: the node
         below x is the larger of the uniform node below it (x0, of index i) and the break
         before x, the next one the smaller of the uniform node x1 and the break after x."""
         before = (np.searchsorted(self._flat_breaks, x + self._row_shift(rows), side="left")
@@ -388,7 +388,7 @@ class References:
 
     def _count_breaks(self) -> None:
         """``breaks_below`` (n_craft, M): how many of a craft's breaks lie below each of its
-        uniform nodes, s_lo + grid i as ``_weights`` computes them."""
+        uniform nodes, s_lo + grid i as ``weights`` computes them."""
         self.breaks_below = np.empty((len(self.s_lo), self.M), np.min_scalar_type(self.breaks.shape[1]))
         uniform = self.grid * np.arange(self.M)
         for k, lo in enumerate(self.s_lo):
@@ -401,9 +401,10 @@ class References:
             flat[name] = np.ascontiguousarray(getattr(self, name)).reshape(-1)
         return flat[name]
 
-    def _interpolate(self, name: str, weights) -> np.ndarray:
-        """Table ``name`` linearly interpolated with ``weights`` (``_weights``)."""
-        k, f = weights
+    def interpolate(self, name: str, weights, cols: slice | None = None) -> np.ndarray:
+        """Table ``name`` linearly interpolated with ``weights`` (:meth:`weights`); ``cols``: only
+        those columns of look-ups of shape (n_craft, m)."""
+        k, f = weights if cols is None else (weights[0][:, cols], weights[1][:, cols])
         if name == "kappa":
             seg, kappas = self._flat("segment"), self.path.segment_curvatures
             return kappas.take(seg.take(k)) * (1.0 - f) + kappas.take(seg.take(k + 1)) * f
@@ -412,13 +413,13 @@ class References:
 
     def _lookup(self, name: str, s: np.ndarray, craft: np.ndarray | None = None) -> np.ndarray:
         """Per-craft table ``name`` linearly interpolated at own arc lengths s (n_craft, ...)."""
-        return self._interpolate(name, self._weights(s, craft))
+        return self.interpolate(name, self.weights(s, craft))
 
     def tables_at(self, s, *names: str, craft=None) -> tuple[np.ndarray, ...]:
         """Several tables (``d_ref``, ``d_exact``, ``u_r``, ``kappa``) at the same own arc
         lengths s, found once: the same values as their ``*_at`` methods."""
-        w = self._weights(s, craft)
-        return tuple(self._interpolate(name, w) for name in names)
+        w = self.weights(s, craft)
+        return tuple(self.interpolate(name, w) for name in names)
 
     def d_ref_at(self, s, craft=None):
         """Reference lateral offset (m, + left) of each craft at its own arc lengths s."""

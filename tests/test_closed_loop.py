@@ -11,7 +11,8 @@ from hoverform import scenarios
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from hoverform.config import Impulse, MpcConfig, ReferenceConfig, RunConfig, SolverConfig, UpdaterConfig
+from hoverform.config import (Impulse, MpcConfig, PlantConfig, ReferenceConfig, RunConfig, SolverConfig,
+                              UpdaterConfig)
 
 BOUND = 0.05  # m, the thesis's formation bound
 
@@ -210,3 +211,29 @@ def test_the_compiled_warm_start_is_the_interpolated_plan():
     nodes[1, 2] = np.nan
     with pytest.raises(ArgumentError, match="tau_new"):
         mpc._shifted(nodes, H)
+
+
+@pytest.mark.parametrize("kw", [dict(reference=ReferenceConfig(offset="approximated"), mpc=MpcConfig(nodes="lg")),
+                                dict(plant=PlantConfig(position_noise=0.005))], ids=["approximated-lg", "noise"])
+def test_the_record_reads_the_plans_tables_as_its_own(monkeypatch, kw):
+    """The record takes d_ref and d_exact at each craft's s and u_r at its slot from the plan
+    (``Plan.reference``, read with the controller's parameters) where the plan read them at the
+    record's s: the same bits as its own look-up. With noise the plan's s are measured and the
+    record's true: it reads d_ref itself, and the test could tell (d_ref would differ)."""
+    from hoverform import mpc
+
+    cfg = RunConfig(solver=SolverConfig(name="rti_daqp"), max_steps=40, **kw)
+    a = hoverform.run(cfg).steps
+    control = mpc.SpatialMPC.control
+
+    def without(self, *args):
+        plan = control(self, *args)
+        plan.reference = None
+        return plan
+
+    monkeypatch.setattr(mpc.SpatialMPC, "control", without)
+    b = hoverform.run(cfg).steps
+    for col in ("d_ref", "lat_err", "u_r", "u_rf", "s", "x"):
+        np.testing.assert_array_equal(a[col].to_numpy().view(np.int64), b[col].to_numpy().view(np.int64), err_msg=col)
+    if "reference" in kw:        # the two tables differ: the test tells them apart
+        assert (a.d_ref != a.d - a.lat_err).mean() > 0.5

@@ -224,7 +224,7 @@ def test_breaks_counted_at_the_uniform_nodes_give_the_searched_look_up(coarse):
     s = np.concatenate([refs.s_lo[:, None] + rng.uniform(-0.1, 1.1, (n, 200)) * (top - refs.s_lo)[:, None],
                         nodes, np.nextafter(nodes, -np.inf), np.nextafter(nodes, np.inf),
                         brk, np.nextafter(brk, -np.inf), np.nextafter(brk, np.inf)], axis=1)
-    k, f = refs._weights(s)
+    k, f = refs.weights(s)
     lo, top_, rows = refs._rows(None, s.shape[1])
     x = np.clip(s.ravel(), lo, top_)
     i = np.minimum(((x - lo) / refs.grid).astype(int), M - 2)
