@@ -168,7 +168,8 @@ class References:
                    *(a for sd in self._reference_sd for a in sd), *(a for kn in self._approx_knots for a in kn),
                    *(() if self._d_approx is None else (self._d_approx,)))
 
-    _ARRAYS = ("sigma", "s_of_sigma", "offsets", "breaks", "_flat_breaks", "_around", "d_exact", "u_r", "segment")
+    _ARRAYS = ("sigma", "s_of_sigma", "offsets", "breaks", "breaks_below", "_flat_breaks", "_around", "d_exact", "u_r",
+               "segment")
 
     def to_arrays(self) -> tuple[dict, dict]:
         """(named arrays, JSON-able scalars) that :meth:`from_arrays` makes these tables from."""
@@ -200,7 +201,6 @@ class References:
             for name in ("reference", "knots"))
         self._d_approx = arrays.get("d_approx")
         self.d_ref = self.d_exact if cfg.offset == "exact" else self.d_approx
-        self._count_breaks()
         self._freeze()
         return self
 

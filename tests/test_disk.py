@@ -52,7 +52,8 @@ def test_prune_removes_the_least_recently_used_first(tmp_path):
 
 CFG = RunConfig(scenario=scenarios.get("scaling"), formation=FormationConfig(kind="wedge", size=7, spacing=0.6),
                 reference=ReferenceConfig(offset="approximated"))
-TABLES = ("sigma", "s_of_sigma", "d_exact", "d_approx", "d_ref", "u_r", "segment", "breaks", "s_lo", "_around")
+TABLES = ("sigma", "s_of_sigma", "d_exact", "d_approx", "d_ref", "u_r", "segment", "breaks", "breaks_below", "s_lo",
+          "_around")
 
 
 @pytest.fixture
