@@ -50,6 +50,7 @@ class Measured:
     meas: np.ndarray         # (n, 6) as measured (noisy x, y)
     s: np.ndarray            # measured arc lengths (n,)
     d: np.ndarray            # measured lateral offsets (n,)
+    psi_r: np.ndarray        # the path's heading psi_r(s) at the measured s (n,), rad
     e_psi: np.ndarray | None = None   # heading error psi - psi_r(s) (n,), rad: set once the events have acted
 
     @property
@@ -96,14 +97,14 @@ class ClosedLoop:
             k = int(np.argmax(~pr.ok))
             raise DomainExit(k, STATUS_REASON[int(pr.status[k])], state[k, :2])
         self.s_guess = pr.s
-        return Measured(step, step * self.Ts, state, meas, pr.s, pr.d)
+        return Measured(step, step * self.Ts, state, meas, pr.s, pr.d, pr.psi)
 
     def fire_events(self, m: Measured) -> list[dict]:
         """The scenario's impulses and failures whose V_c arc length has come (acting on the plant now)."""
         out = []
         while self.pending and self.pending[0][1].at_s <= m.s_c:
             kind, ev = self.pending.pop(0)
-            psi_k = float(self.su.path.heading(m.s[ev.craft]))
+            psi_k = float(m.psi_r[ev.craft])
             if kind == "impulse":
                 self.plant.impulse(ev.craft, psi_k, ev.direction, ev.magnitude)
                 detail = f"{ev.direction} {ev.magnitude} N s"
@@ -192,9 +193,8 @@ class ClosedLoop:
         t_step0 = time.perf_counter()
         m = self.measure(step)
         events = self.fire_events(m)
-        psi = self.su.path.heading(m.s)
-        m.e_psi = wrap_angle(m.state[:, 2] - psi)
-        psi_c = float(psi[0])           # V_c's (m.s_c = m.s[0])
+        m.e_psi = wrap_angle(m.state[:, 2] - m.psi_r)
+        psi_c = float(m.psi_r[0])       # V_c's (m.s_c = m.s[0])
         err, true_coords = self.errors(m, psi_c)
         mode, factor = self.update(err)
         mode, plan, inputs = self.control(m, mode, factor, err, events)

@@ -84,6 +84,7 @@ class _MPC:
         self.max_failures = max_failures
         self.time_cap = solver.cfg.time_cap
         self.failures = 0
+        self.u_lo, self.u_hi = np.array([vp.tau1_min, -vp.tau2_max]), np.array([vp.tau1_max, vp.tau2_max])   # (2,) input box
         self.prev = None            # (t0 or s0 per craft, the plan (n, N, per node: states, inputs))
         self.rescue = None          # full-NLP solver of the same OCP, for a failed RTI step
         # the warm start's interpolation compiled on all craft (beside the solver's own functions),
@@ -168,14 +169,14 @@ class _MPC:
 
     def _clip(self, U: np.ndarray) -> np.ndarray:
         U = np.where(np.isfinite(U), U, 0.0)      # then each column clipped (np.clip's min(max(.)), one call)
-        return np.minimum(np.maximum(U, [self.vp.tau1_min, -self.vp.tau2_max]), [self.vp.tau1_max, self.vp.tau2_max])
+        return np.minimum(np.maximum(U, self.u_lo), self.u_hi)
 
     def _shifted(self, node_pos: np.ndarray, span: float):
         """Previous solution re-evaluated on the new nodes (held beyond its end): (states, inputs)."""
         if self.prev is None:
             return None
         p0, Z = self.prev
-        tau_new = np.clip(2.0 * (node_pos - p0[:, None]) / span - 1.0, -1.0, 1.0)
+        tau_new = np.minimum(np.maximum(2.0 * (node_pos - p0[:, None]) / span - 1.0, -1.0), 1.0)   # np.clip's min(max(.))
         if self.interpolate is not None and np.isfinite(tau_new).all():
             Z = self.interpolate(tau_new, Z)[0].reshape(Z.shape)
         else:       # interpolation_matrix also names a non-finite tau_new
@@ -196,12 +197,14 @@ class SpatialMPC(_MPC):
     def initial_xi(self, state: np.ndarray, coords: np.ndarray, kappa0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Measured xi = (u, v, r, d, e); a stalled craft (s' < 2 sdot_min) is lifted to
         s' = 2 sdot_min so that the spatial model stays defined (flagged in the result)."""
-        u, v, r = state[:, 3], state[:, 4], state[:, 5]
-        d, e = coords[:, 1], np.minimum(np.maximum(coords[:, 2], -1.2), 1.2)     # np.clip, without its wrapper
+        u, v, d = state[:, 3], state[:, 4], coords[:, 1]
+        xi = np.empty((len(state), 5))
+        xi[:, 1:3], xi[:, 3] = state[:, 4:6], d                                # v, r, d
+        e = xi[:, 4] = np.minimum(np.maximum(coords[:, 2], -1.2), 1.2)       # np.clip, without its wrapper
         q = np.maximum(1 - d * kappa0, 0.2)
         floor = (2 * self.mpc.sdot_min * q + v * np.sin(e)) / np.cos(e)
-        stalled = u < floor
-        return np.stack([np.maximum(u, floor), v, r, d, e], axis=1), stalled
+        xi[:, 0] = np.maximum(u, floor)
+        return xi, u < floor
 
     def control(self, t: float, state: np.ndarray, coords: np.ndarray, factor: np.ndarray) -> Plan:
         t_start = time.perf_counter()

@@ -43,11 +43,14 @@ class Projection:
     """Path coordinates of n points: ``s`` (m), ``d`` (m, left positive) and
     ``status`` (OK, BEFORE_START, AFTER_END, NOT_UNIQUE); arrays of shape (n,).
     Where status is not OK, (s, d) is the nearest path point found and its
-    offset, not path coordinates: p = f(s) + d n(s) holds only where OK."""
+    offset, not path coordinates: p = f(s) + d n(s) holds only where OK.
+    ``psi`` is the path's heading psi_r(s) at s (rad, as ``Path.heading``), which
+    the search has in hand."""
 
     s: np.ndarray
     d: np.ndarray
     status: np.ndarray
+    psi: np.ndarray
 
     @property
     def ok(self) -> np.ndarray:
@@ -316,7 +319,7 @@ class Path:
         status[(s <= self.tol) & (along < -self.tol)] = BEFORE_START
         status[(s >= self.length - self.tol) & (along > self.tol)] = AFTER_END
         d = -ex * sin + ey * cos
-        return Projection(s, np.where(np.isfinite(dist), d, np.nan), status)
+        return Projection(s, np.where(np.isfinite(dist), d, np.nan), status, psi)
 
     def _search_few(self, p, lo_s, hi_s) -> Projection:
         """``_search`` on windows for a few points (tracking a small formation), one point at a time
@@ -324,13 +327,13 @@ class Path:
         the same order, the same choice and statuses, bit for bit (np.arctan2 and np.hypot kept:
         they differ from math's in the last bit)."""
         n = len(p)
-        s, d, status = np.empty(n), np.empty(n), np.full(n, OK)
+        s, d, status, psi = np.empty(n), np.empty(n), np.full(n, OK), np.empty(n)
         for k in range(n):
-            s[k], d[k], status[k] = self._search_point(p[k], float(lo_s[k]), float(hi_s[k]))
-        return Projection(s, d, status)
+            s[k], d[k], status[k], psi[k] = self._search_point(p[k], float(lo_s[k]), float(hi_s[k]))
+        return Projection(s, d, status, psi)
 
-    def _search_point(self, pk, lo_s: float, hi_s: float) -> tuple[float, float, int]:
-        """(s, d, status) of one point pk (2,) on the path restricted to [lo_s, hi_s] (``_search``)."""
+    def _search_point(self, pk, lo_s: float, hi_s: float) -> tuple[float, float, int, float]:
+        """(s, d, status, psi) of one point pk (2,) on the path restricted to [lo_s, hi_s] (``_search``)."""
         px, py = float(pk[0]), float(pk[1])
         tol, cands = self.tol, []     # (s, distance, slip, at_centre), in _candidates' order
         for s0, length, kappa, x0, y0, psi0 in self._segment_floats:
@@ -354,7 +357,7 @@ class Path:
                 cands.append((min(s0 + t, self.length), float(np.hypot(ex, ey)),
                               abs(ex * math.cos(psi) + ey * math.sin(psi)), centre))
         if not cands:
-            return 0.0, math.nan, OK            # nothing in the window: searched again on the whole path
+            return 0.0, math.nan, OK, math.nan   # nothing in the window: searched again on the whole path
         dist = min(c[1] for c in cands)
         near = [c for c in cands if c[1] <= dist + tol]
         s = min(near, key=lambda c: c[2])[0]   # the least slip; the first of equals
@@ -373,7 +376,7 @@ class Path:
             status = BEFORE_START
         if s >= self.length - tol and along > tol:
             status = AFTER_END
-        return s, (-ex * sin + ey * cos) if math.isfinite(dist) else math.nan, status
+        return s, (-ex * sin + ey * cos) if math.isfinite(dist) else math.nan, status, psi
 
     def project(self, xy, s_guess=None, window=None) -> Projection:
         """Path coordinates of points ``xy`` (n, 2) or (2,), inertial, m.
@@ -401,7 +404,7 @@ class Path:
         else:
             result = self._windowed(p, s_guess, window)
         if single:
-            return Projection(result.s[0], result.d[0], result.status[0])
+            return Projection(result.s[0], result.d[0], result.status[0], result.psi[0])
         return result
 
     def _windowed(self, p, s_guess, window) -> Projection:
@@ -425,9 +428,9 @@ class Path:
         if redo.size == 0:
             return result
         wide = self._search(p[redo], np.zeros(redo.size), np.full(redo.size, self.length))
-        s, d, status = result.s.copy(), result.d.copy(), result.status.copy()
-        s[redo], d[redo], status[redo] = wide.s, wide.d, wide.status
-        return Projection(s, d, status)
+        s, d, status, psi = result.s.copy(), result.d.copy(), result.status.copy(), result.psi.copy()
+        s[redo], d[redo], status[redo], psi[redo] = wide.s, wide.d, wide.status, wide.psi
+        return Projection(s, d, status, psi)
 
     def to_path_coords(self, x: float, y: float, s_guess=None, window=None) -> tuple[float, float]:
         """(s, d) in m of the inertial point (x, y) (scalars; optional scalar

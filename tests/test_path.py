@@ -209,6 +209,7 @@ def test_round_trip_many_at_once(thesis):
     proj = thesis.project(thesis.to_world(s, d))
     assert np.all(proj.status == OK)
     assert np.abs(proj.s - s).max() < 1e-9 and np.abs(proj.d - d).max() < 1e-9
+    assert np.abs(proj.psi - thesis.heading(s)).max() < 1e-9
     back = thesis.to_world(proj.s, proj.d)
     assert np.abs(back - thesis.to_world(s, d)).max() < 1e-9
 
@@ -349,7 +350,7 @@ def test_window_edge_falls_back_to_the_whole_path():
     assert proj.status[0] == OK and proj.s[0] == pytest.approx(4.0) and proj.d[0] == pytest.approx(0.2)
     # a window entirely off the path behaves the same way
     proj = path.project(np.array([[4.0, 0.2]]), s_guess=np.array([-50.0]), window=1.0)
-    assert proj.s[0] == pytest.approx(4.0)
+    assert proj.s[0] == pytest.approx(4.0) and proj.psi[0] == path.heading(proj.s[0])   # the whole search's heading
 
 
 def test_window_at_the_path_start_still_reports_before_start(thesis):
@@ -365,6 +366,7 @@ def test_windowed_equals_global_where_unambiguous(thesis):
     local = thesis.project(pts, s_guess=s + rng.uniform(-0.3, 0.3, 1000), window=0.5)
     assert np.all(local.status == OK)
     assert np.abs(local.s - s).max() < 1e-9 and np.abs(local.d - d).max() < 1e-9
+    assert np.array_equal(local.psi, thesis.heading(local.s))
 
 
 # --- the whole-path search skips the segments no nearest point lies on ------
@@ -436,5 +438,7 @@ def test_windowed_search_of_a_few_points_equals_the_vectorised_search(path):
         assert np.array_equal(np.isfinite(few.d), found)
         assert np.array_equal(few.s[found], vec.s[found]) and np.array_equal(few.d[found], vec.d[found])
         assert np.array_equal(few.status[found], vec.status[found])
+        assert np.array_equal(few.psi[found], vec.psi[found])
+        assert np.array_equal(vec.psi[found], path.heading(vec.s[found]))    # the heading at s, as Path.heading
         seen |= set(vec.status[found].tolist())
     assert {OK, BEFORE_START, AFTER_END, NOT_UNIQUE} <= seen
