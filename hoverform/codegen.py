@@ -195,7 +195,19 @@ def function(fn: ca.Function, compile: bool = True, opt: str = OPT) -> "CFunctio
 
 
 # -- many blocks at once: one SIMD lane a block ---------------------------------------
-LANES = 8         # blocks an instruction works on: 8 doubles fill one AVX-512 register (two AVX2, four SSE2)
+
+
+def simd_doubles(flags: str | None = None) -> int:
+    """Doubles in one SIMD register of this CPU (``flags``: its /proc/cpuinfo flags line): 8 with
+    AVX-512, 4 with AVX, else 2 (SSE2, NEON)."""
+    have = set((_cpu() if flags is None else flags).split())
+    return 8 if "avx512f" in have else 4 if "avx" in have else 2
+
+
+#: blocks an instruction works on: one SIMD register of doubles. Wider vectors than the register
+#: cost far more than they give (measured on an AVX2 CPU, the 1024-member linearisation at -Og:
+#: 8 lanes 15.5 ms a call and 18 s to compile, 4 lanes 1.8 ms and 1.6 s; the same bits)
+LANES = simd_doubles()
 SEGMENT = 400     # instructions a C function: gcc's register allocation grows faster than the length
 PART = 4000       # instructions that are worth a compiler process of their own (one a core at most)
 #: -Og: the lanes' straight-line code compiles 2.5x faster than at -O1 and runs as fast (measured);

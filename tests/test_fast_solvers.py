@@ -364,16 +364,27 @@ def _lane_probe():
     return ca.Function("lane_probe", [x, c], [ca.vertcat(*arith), ca.vertcat(*libm), ca.jacobian(arith[3] * x, x)])
 
 
+def test_the_lanes_are_one_simd_register_of_doubles():
+    """8 lanes with AVX-512, 4 with AVX or AVX2, 2 with SSE2 or NEON (a flags line of /proc/cpuinfo)."""
+    assert codegen.simd_doubles("flags\t\t: fpu sse2 avx avx2 fma avx512f avx512dq") == 8
+    assert codegen.simd_doubles("flags\t\t: fpu sse2 ssse3 avx avx2 fma") == 4
+    assert codegen.simd_doubles("flags\t\t: fpu sse2 avx") == 4
+    assert codegen.simd_doubles("flags\t\t: fpu sse2") == 2
+    assert codegen.simd_doubles("Features\t: fp asimd evtstrm") == 2 and codegen.simd_doubles("") == 2
+    assert codegen.LANES == codegen.simd_doubles()
+
+
 @pytest.mark.parametrize("n", [10, 3])
 def test_the_lanes_give_the_vms_bits_block_by_block(tmp_path, monkeypatch, n):
-    """Every instruction in lanes (8 blocks at once for n = 10, 2 for n = 3; the last group overlapping
-    the one before): bit for bit what CasADi's VM gives block by block, NaN and infinity included."""
+    """Every instruction in lanes (this CPU's ``LANES`` blocks at once for n = 10, 2 for n = 3; the last
+    group overlapping the one before): bit for bit what CasADi's VM gives block by block, NaN and
+    infinity included."""
     monkeypatch.setenv("HOVERFORM_CACHE", str(tmp_path))
     f = _lane_probe()
     lf = codegen.LaneFunction.make(f, n, shared=[1])
     if lf is None:
         pytest.skip("no C compiler")
-    assert lf.lanes == (8 if n == 10 else 2)
+    assert lf.lanes == (codegen.LANES if n == 10 else 2)
     rng = np.random.default_rng(n)
     X = rng.normal(size=(n, 3)) * 3
     X[1, 0], X[2, 1], X[-1, 0] = np.nan, X[2, 0], -0.0        # fmax/fmin with NaN, a == b, fabs(-0)
