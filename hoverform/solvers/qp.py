@@ -106,7 +106,7 @@ class EqualityStep:
     """Every block's QP under its equalities alone, by one SX function (``function``: (q, J's
     nonzeros, bl, bu, W, H_fF) -> (dz, viol), the last two ``consts``): per block the minimiser
     and its largest violation of any bound, inequality or equality. Called, it runs compiled on
-    all blocks (eight at a time in SIMD lanes, ``codegen.batched``: compiled on the first call);
+    all blocks (``codegen.LANES`` at a time in SIMD lanes, ``codegen.batched``: compiled on the first call);
     the real-time iteration composes ``function`` into its linearisation instead.
 
     Equalities on one variable each (the initial state: dz_c = b / J_rc) fix it; on the free
