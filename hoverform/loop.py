@@ -60,12 +60,20 @@ class Measured:
 
 @dataclass
 class Errors:
-    """The formation's errors at one step: true (figures) and as measured (decisions)."""
+    """The formation's errors at one step as measured: what the updater decides on."""
 
-    ekc: np.ndarray          # |r_k| - |p_k - p_c| (true)
-    vector: np.ndarray       # |p_k - slot_k| (true)
-    shaping: np.ndarray      # the updater's E (E_kc or along-track), as measured
-    safety: float            # E_m: the largest measured vector error (t1 and t2 act on it)
+    shaping: np.ndarray      # the updater's E (E_kc or along-track)
+    safety: float            # E_m: the largest vector error (t1 and t2 act on it)
+    vector: np.ndarray       # |p_k - slot_k| per craft
+
+
+@dataclass
+class Truth:
+    """The step's figures, from the true state (made once the inputs are known: not in the step's time)."""
+
+    coords: np.ndarray       # (n, 3) path coordinates s, d (m) and e_psi (rad)
+    ekc: np.ndarray          # |r_k| - |p_k - p_c| (m)
+    vector: np.ndarray       # |p_k - slot_k| (m)
 
 
 class ClosedLoop:
@@ -117,23 +125,26 @@ class ClosedLoop:
             m.meas = np.c_[m.meas[:, :2], m.state[:, 2:]] if self.noisy else m.state
         return out
 
-    def errors(self, m: Measured, psi_c: float) -> tuple[Errors, np.ndarray]:
-        """(the step's errors, the true path coordinates for the figures)."""
+    def errors(self, m: Measured, psi_c: float) -> Errors:
+        """The formation's errors from the measured positions (the updater sees what the controller sees)."""
         su, cfg = self.su, self.cfg
+        pm = m.meas[:, :2]
+        verr = metrics.vector_error(pm, psi_c, su.offsets)
+        shaping = (updater.ekc(pm, su.offsets) if cfg.velocity_updater.error == "ekc"
+                   else updater.along_track(pm, su.offsets, psi_c))
+        return Errors(shaping, updater.safety_error(verr), verr)
+
+    def truth(self, m: Measured, psi_c: float, err: Errors, coords: np.ndarray) -> Truth:
+        """The figures from the true state; without noise the measured ones (``coords``: the
+        controller's path coordinates) are the true ones."""
+        su = self.su
         true_xy = m.state[:, :2]
-        E = updater.ekc(true_xy, su.offsets)
-        verr = metrics.vector_error(true_xy, psi_c, su.offsets)
-        e_psi = m.e_psi
-        if self.noisy:       # the updater sees what the controller sees
-            pm = m.meas[:, :2]
-            tr = su.path.project(true_xy, m.s, self.window)
-            true_coords = np.stack([tr.s, tr.d, e_psi], axis=1)
-            E_m, verr_m = updater.ekc(pm, su.offsets), metrics.vector_error(pm, psi_c, su.offsets)
-        else:
-            pm, E_m, verr_m = true_xy, E, verr
-            true_coords = np.stack([m.s, m.d, e_psi], axis=1)
-        shaping = E_m if cfg.velocity_updater.error == "ekc" else updater.along_track(pm, su.offsets, psi_c)
-        return Errors(E, verr, shaping, updater.safety_error(verr_m)), true_coords
+        if not self.noisy:
+            E = err.shaping if self.cfg.velocity_updater.error == "ekc" else updater.ekc(true_xy, su.offsets)
+            return Truth(coords, E, err.vector)
+        tr = su.path.project(true_xy, m.s, self.window)
+        return Truth(np.stack([tr.s, tr.d, m.e_psi], axis=1), updater.ekc(true_xy, su.offsets),
+                     metrics.vector_error(true_xy, psi_c, su.offsets))
 
     def update(self, err: Errors) -> tuple[str, np.ndarray]:
         """(mode, speed factor per craft): Algorithm 4 in space; in time only the safety stop."""
@@ -144,16 +155,16 @@ class ClosedLoop:
             return updater.OFF, np.zeros(n)      # time is the reference: only the safety stop
         return updater.TRACK, np.ones(n)
 
-    def control(self, m: Measured, mode: str, factor: np.ndarray, err: Errors,
+    def control(self, m: Measured, coords: np.ndarray, mode: str, factor: np.ndarray, err: Errors,
                 events: list) -> tuple[str, Plan | None, np.ndarray]:
-        """(mode, plan, inputs): brake once OFF (for good), else the controller's plan."""
+        """(mode, plan, inputs): brake once OFF (for good), else the controller's plan
+        (``coords``: the measured path coordinates s, d, e_psi, (n, 3))."""
         if mode == updater.OFF or self.off_since is not None:
             if self.off_since is None:
                 self.off_since = m.t
                 events.append({"step": m.step, "t": m.t, "kind": "off", "craft": -1,
                                "detail": f"E_m = {err.safety:.3f} m >= t1"})
             return updater.OFF, None, braking(m.state, self.cfg.vehicle)
-        coords = np.stack([m.s, m.d, m.e_psi], axis=1)
         ctrl = self.su.controller
         if m.step == 0:     # the first plan is computed before the start, as on a real craft
             t0 = time.perf_counter()
@@ -195,12 +206,14 @@ class ClosedLoop:
         events = self.fire_events(m)
         m.e_psi = wrap_angle(m.state[:, 2] - m.psi_r)
         psi_c = float(m.psi_r[0])       # V_c's (m.s_c = m.s[0])
-        err, true_coords = self.errors(m, psi_c)
+        coords = np.stack([m.s, m.d, m.e_psi], axis=1)
+        err = self.errors(m, psi_c)
         mode, factor = self.update(err)
-        mode, plan, inputs = self.control(m, mode, factor, err, events)
+        mode, plan, inputs = self.control(m, coords, mode, factor, err, events)
         # measurement to inputs: the controller's whole step (less the untimed first plan)
         t_step = time.perf_counter() - t_step0 - (self.info.get("prepare_time_s", 0.0) if step == 0 else 0.0)
-        self.record(_step_data(self.su, m, true_coords, inputs, factor, err, plan, mode, events), plan, t_step)
+        truth = self.truth(m, psi_c, err, coords)
+        self.record(_step_data(self.su, m, truth, inputs, factor, plan, mode, events), plan, t_step)
         if plan is not None and plan.mode == BRAKING:
             return "failed", (f"solver failed {self.su.controller.failures} step(s) in a row with no plan to "
                               f"fall back on ({plan.status}); braked")
@@ -287,11 +300,12 @@ def run_info(su) -> dict:
     }
 
 
-def _step_data(su, m: Measured, coords, inputs, factor, err: Errors, plan: Plan | None, mode: str,
+def _step_data(su, m: Measured, truth: Truth, inputs, factor, plan: Plan | None, mode: str,
                events: list) -> StepData:
     """The step's record (after its inputs are known: what only the record needs is computed here).
     The tables now are the plan's (``Plan.reference``) where it read them at these s: the same
     values, read while the tables' rows were in the cache (at 1024 members 0.5-1 ms a step less)."""
+    coords = truth.coords
     s, ref = coords[:, 0], plan.reference if plan is not None else None
     if ref is None:
         u_r = su.refs.u_r_at(su.refs.slot_s_at(m.s_c)[:, None])[:, 0]    # each slot's reference speed
@@ -305,7 +319,7 @@ def _step_data(su, m: Measured, coords, inputs, factor, err: Errors, plan: Plan 
     N = su.cfg.mpc.n_points
     return StepData(
         step=m.step, t=m.t, s_c=m.s_c, state=m.state.copy(), path_coords=coords, inputs=inputs,
-        d_ref=d_ref, u_r=u_r, u_rf=u_r * factor, lat_err=lat, ekc=err.ekc, formation_err=err.vector,
+        d_ref=d_ref, u_r=u_r, u_rf=u_r * factor, lat_err=lat, ekc=truth.ekc, formation_err=truth.vector,
         horizon=plan.horizon if plan is not None else functools.partial(np.repeat, m.state[:, None, :2].copy(), N, 1),
         solve_time=plan.solve_time if plan else 0.0, iterations=plan.iterations if plan else 0,
         solver_ok=plan.ok if plan else True, objective=plan.objective if plan else float("nan"),

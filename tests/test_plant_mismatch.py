@@ -91,9 +91,9 @@ def test_noise_is_reproducible_by_seed_and_changes_with_it(mismatched):
 
 
 def test_figures_are_of_the_true_state(mismatched):
-    """formation_err in the rows is the vector error of the recorded (true) positions, not of
-    the measured ones (which are 5 mm off)."""
-    from hoverform import metrics
+    """formation_err, ekc and the path coordinates in the rows are those of the recorded (true)
+    positions, not of the measured ones (which are 5 mm off)."""
+    from hoverform import metrics, updater
     from hoverform.run import build
 
     cfg, r = mismatched
@@ -102,5 +102,9 @@ def test_figures_are_of_the_true_state(mismatched):
     offsets = np.array(r.info["offsets"])
     for k in (0, 20, 59):
         g = st[st.step == k].sort_values("craft")
-        err = metrics.vector_error(g[["x", "y"]].to_numpy(), float(path.heading(s_c[k])), offsets)
+        xy = g[["x", "y"]].to_numpy()
+        err = metrics.vector_error(xy, float(path.heading(s_c[k])), offsets)
         assert np.allclose(err, g.formation_err.to_numpy(), atol=1e-9)
+        assert np.allclose(updater.ekc(xy, offsets), g.ekc.to_numpy(), atol=1e-9)
+        pr = path.project(xy)
+        assert np.allclose(pr.s, g.s.to_numpy(), atol=1e-9) and np.allclose(pr.d, g.d.to_numpy(), atol=1e-9)
