@@ -189,6 +189,12 @@ def slots(p_c: np.ndarray, psi_c, offsets: np.ndarray) -> np.ndarray:
     return p_c + rotate(offsets, psi_c)
 
 
+def slot_gaps(pos: np.ndarray, psi_c, offsets: np.ndarray) -> np.ndarray:
+    """slot_k - p_k (m, inertial, (n, 2)) of craft at pos (n, 2), V_c first (pos[0], heading psi_c):
+    how far each craft is from its slot."""
+    return slots(pos[0], psi_c, offsets) - pos
+
+
 # ---- generators -----------------------------------------------------------------------------
 
 

@@ -21,6 +21,7 @@ import pandas as pd
 
 from . import metrics, updater
 from .dubins import wrap_angle
+from .formation import slot_gaps
 from .mpc import BRAKING, Plan, braking
 from .path import STATUS_REASON
 from .plant import Plant
@@ -129,9 +130,10 @@ class ClosedLoop:
         """The formation's errors from the measured positions (the updater sees what the controller sees)."""
         su, cfg = self.su, self.cfg
         pm = m.meas[:, :2]
-        verr = metrics.vector_error(pm, psi_c, su.offsets)
+        gaps = slot_gaps(pm, psi_c, su.offsets)       # once for both
+        verr = metrics.gap_length(gaps)
         shaping = (updater.ekc(pm, su.offsets) if cfg.velocity_updater.error == "ekc"
-                   else updater.along_track(pm, su.offsets, psi_c))
+                   else updater.behind(gaps, psi_c))
         return Errors(shaping, updater.safety_error(verr), verr)
 
     def truth(self, m: Measured, psi_c: float, err: Errors, coords: np.ndarray) -> Truth:

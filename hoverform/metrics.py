@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from .formation import slots
+from .formation import slot_gaps
 
 BOUND = 0.05  # m, the thesis's formation bound
 KDTREE_ABOVE = 64   # craft: above this, the least separation comes from a k-d tree
@@ -18,7 +18,13 @@ KDTREE_ABOVE = 64   # craft: above this, the least separation comes from a k-d t
 
 def vector_error(pos: np.ndarray, psi_c: float, offsets: np.ndarray) -> np.ndarray:
     """|p_k - (p_c + Rot(psi_r(s_c)) r_k)| per craft (0 for V_c); pos (n + 1, 2) inertial."""
-    return np.linalg.norm(pos - slots(pos[0], psi_c, offsets), axis=1)
+    return gap_length(slot_gaps(pos, psi_c, offsets))
+
+
+def gap_length(gaps: np.ndarray) -> np.ndarray:
+    """The vector errors |slot_k - p_k| (m) from ``formation.slot_gaps`` (n, 2) (as np.linalg.norm)."""
+    gx, gy = gaps[:, 0], gaps[:, 1]
+    return np.sqrt(gx * gx + gy * gy)
 
 
 def min_separation(pos: np.ndarray) -> float:

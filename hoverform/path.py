@@ -33,6 +33,11 @@ TIE_PROBES = 9
 """Points probed between two equally near candidates to tell one minimum from two."""
 FEW = 16
 """Points up to which a windowed search runs point by point in floats (``Path._search_few``)."""
+FOOT_MARGIN = 1e-6
+"""m (plus 10 tol): how far inside its window a foot point must lie to be the windowed answer
+without a search (``Path._feet``)."""
+FOOT_CENTRE = 0.01
+"""Points nearer an arc's centre than this fraction of its radius are searched (``Path._feet``)."""
 
 OK, BEFORE_START, AFTER_END, NOT_UNIQUE = 0, 1, 2, 3
 STATUS_REASON = {BEFORE_START: "before_start", AFTER_END: "after_end", NOT_UNIQUE: "not_unique"}
@@ -99,6 +104,10 @@ class Path:
                                                             self._x0, self._y0, self._psi0))
                                 for i in range(len(self._kappa))]
         self._switch_inner = [float(v) for v in self.switch_points[1:-1]]
+        # per segment, the constants of its foot point (``_feet``): one row per quantity
+        self._foot_rows = [_foot_constants(*seg) for seg in self._segment_floats]
+        self._foot_table = np.array(self._foot_rows).T.copy()
+        self._segment_ends = [(float(x), float(y)) for x, y in zip(self._x1, self._y1)]
 
     @classmethod
     def from_dubins(cls, dubins: DubinsPath, lead_in: float, lead_out: float) -> "Path":
@@ -394,7 +403,7 @@ class Path:
         p = np.atleast_2d(p)
         if p.ndim != 2 or p.shape[1] != 2:
             raise ValueError(f"xy of shape {np.shape(xy)}: expected (n, 2) or (2,)")
-        if not np.all(np.isfinite(p)):
+        if not np.isfinite(p).all():
             raise ValueError("xy contains NaN or inf")
         n = len(p)
         if (s_guess is None) != (window is None):
@@ -408,18 +417,39 @@ class Path:
         return result
 
     def _windowed(self, p, s_guess, window) -> Projection:
-        """Search [s_guess - window, s_guess + window]; points whose answer is
-        on a window edge inside the path are searched again on the whole path."""
+        """Search [s_guess - window, s_guess + window]: by the foot point where that is the answer
+        (``_feet``), else by the search; points whose searched answer is on a window edge inside
+        the path are searched again on the whole path."""
         n = len(p)
         g = (s_guess if isinstance(s_guess, np.ndarray) and s_guess.shape == (n,) and s_guess.dtype == float
              else np.broadcast_to(np.asarray(s_guess, dtype=float), (n,)))
         w = float(window)
-        if not np.all(np.isfinite(g)):
+        if not np.isfinite(g).all():
             raise ValueError(f"s_guess={s_guess!r} must be finite")
         if not (math.isfinite(w) and w > 0.0):
             raise ValueError(f"window={window!r} must be finite and > 0 (m)")
         lo, hi = g - w, g + w
-        result = self._search_few(p, lo, hi) if n <= FEW else self._search(p, lo, hi)
+        if 0 < n <= FEW:    # point by point in floats: NumPy's cost per call, not arithmetic, dominates there
+            found = [self._foot_point(x, y, c - w, c + w) for (x, y), c in zip(p.tolist(), g.tolist())]
+            rest = np.array([k for k, f in enumerate(found) if f is None], int)
+            s, d, status, psi = zip(*(f or (0.0, 0.0, NOT_UNIQUE, 0.0) for f in found))
+            feet = Projection(np.array(s), np.array(d), np.array(status), np.array(psi))
+        else:
+            feet = self._feet(np.ascontiguousarray(p.T), lo, hi)
+            rest = np.flatnonzero(feet.status != OK)     # not a foot point: searched
+        if rest.size == 0:
+            return feet
+        searched = self._searched_windows(p[rest], lo[rest], hi[rest])
+        if rest.size == n:
+            return searched
+        s, d, status, psi = feet.s.copy(), feet.d.copy(), feet.status.copy(), feet.psi.copy()
+        s[rest], d[rest], status[rest], psi[rest] = searched.s, searched.d, searched.status, searched.psi
+        return Projection(s, d, status, psi)
+
+    def _searched_windows(self, p, lo, hi) -> Projection:
+        """The search on windows [lo, hi]; answers on a window edge inside the path, and windows
+        that hold nothing, searched again on the whole path."""
+        result = self._search_few(p, lo, hi) if len(p) <= FEW else self._search(p, lo, hi)
         s = result.s
         on_edge = ((np.abs(s - lo) <= self.tol) & (lo > self.tol)) | (
             (np.abs(s - hi) <= self.tol) & (hi < self.length - self.tol)
@@ -432,6 +462,85 @@ class Path:
         s[redo], d[redo], status[redo], psi[redo] = wide.s, wide.d, wide.status, wide.psi
         return Projection(s, d, status, psi)
 
+    def _feet(self, xy, lo_s, hi_s) -> Projection:
+        """The windowed search's answer (status OK) for points xy (2, n) whose window [lo_s, hi_s]
+        lies inside one segment, less than a half turn of an arc, and holds the point's foot on
+        that segment's line or circle by more than FOOT_MARGIN (+ 10 tol) from its ends, the point
+        not within FOOT_CENTRE radii of the arc's centre; elsewhere status NOT_UNIQUE (not decided here).
+
+        There the foot is the search's answer: the window's two ends are its only other candidates,
+        farther (or tied within tol, and then the foot has the least slip: an end's is at least
+        FOOT_CENTRE FOOT_MARGIN, the foot's is rounding), and the distance rises monotonically
+        from the foot to them (no second nearest point). The foot's arc length and
+        the path coordinates at it are computed as the search computes them, so the answer is the
+        same bit for bit, with no search: no candidates, no choice among them."""
+        inner = self.switch_points[1:-1]
+        seg = np.searchsorted(inner, lo_s, side="right")
+        one = seg == np.searchsorted(inner, hi_s, side="right")
+        s0, length, kappa, x0, y0, psi0, cos0, sin0, cx, cy, phi0, sign, rho = self._foot_table.take(seg, axis=1)
+        lo = np.minimum(np.maximum(lo_s - s0, 0.0), length)     # as ``_segment_candidates``
+        hi = np.minimum(np.maximum(hi_s - s0, 0.0), length)
+        px, py = xy
+        straight = kappa == 0.0
+        rx, ry = px - cx, py - cy          # about the arc's centre (0 on a straight: not used)
+        turn = np.mod(sign * (np.arctan2(ry, rx) - (phi0 + kappa * lo)), 2.0 * math.pi)   # as ``_arc_candidates``
+        t = np.where(straight, (px - x0) * cos0 + (py - y0) * sin0, lo + turn * rho)
+        margin = FOOT_MARGIN + 10.0 * self.tol
+        foot = (one & (t - lo >= margin) & (hi - t >= margin) & (np.abs(kappa) * (hi - lo) <= math.pi)
+                & (straight | (rx * rx + ry * ry > (FOOT_CENTRE * rho) ** 2)))
+        t = np.where(foot, t, 0.0)
+        s = np.minimum(s0 + t, self.length)         # as ``_measure``; then the pose at s, as ``pose``
+        x, y, psi = advance(x0, y0, psi0, kappa, s - s0)
+        ex, ey = px - x, py - y
+        d = -ex * np.sin(psi) + ey * np.cos(psi)
+        return Projection(s, d, np.where(foot, OK, NOT_UNIQUE), psi)
+
+    def _foot_point(self, px: float, py: float, lo_s: float, hi_s: float) -> tuple[float, float, int, float] | None:
+        """``_feet`` of one point in floats, (s, d, OK, psi) the same bit for bit, or None; the
+        window may also reach into other segments here, if each of them lies farther from the point
+        than 2 tol beyond the foot (``_distance_to_segment``): their candidates are not near."""
+        j = bisect.bisect_right(self._switch_inner, 0.5 * (lo_s + hi_s))    # the window centre's segment
+        s0, length, kappa, x0, y0, psi0, cos0, sin0, cx, cy, phi0, sign, rho = self._foot_rows[j]
+        lo, hi = min(max(lo_s - s0, 0.0), length), min(max(hi_s - s0, 0.0), length)
+        if kappa == 0.0:
+            t = (px - x0) * cos0 + (py - y0) * sin0
+            gap = abs((py - y0) * cos0 - (px - x0) * sin0)
+        else:
+            rx, ry = px - cx, py - cy
+            r2 = rx * rx + ry * ry
+            if abs(kappa) * (hi - lo) > math.pi or r2 <= (FOOT_CENTRE * rho) ** 2:
+                return None
+            t = lo + float(np.mod(sign * (np.arctan2(ry, rx) - (phi0 + kappa * lo)), 2.0 * math.pi)) * rho
+            gap = abs(math.sqrt(r2) - rho)
+        margin = FOOT_MARGIN + 10.0 * self.tol
+        if t - lo < margin or hi - t < margin:
+            return None
+        for i in range(bisect.bisect_right(self._switch_inner, lo_s), bisect.bisect_right(self._switch_inner, hi_s) + 1):
+            if i != j and self._distance_to_segment(i, px, py) <= gap + 2.0 * self.tol:
+                return None
+        s = min(s0 + t, self.length)
+        x, y, psi = advance1(x0, y0, psi0, kappa, s - s0)
+        ex, ey = px - x, py - y
+        return s, -ex * math.sin(psi) + ey * math.cos(psi), OK, psi
+
+    def _distance_to_segment(self, i: int, px: float, py: float) -> float:
+        """``_segment_distances`` of one point and segment i, in floats (m)."""
+        _, length, kappa, x0, y0, _, c, s, cx, cy, _, sign, rho = self._foot_rows[i]
+        if kappa == 0.0:
+            ex, ey = px - x0, py - y0
+            t = min(max(ex * c + ey * s, 0.0), length)
+            return math.hypot(ex - t * c, ey - t * s)
+        x1, y1 = self._segment_ends[i]
+        vx, vy = px - cx, py - cy
+        sweep = abs(kappa) * length
+        past_start = sign * ((x0 - cx) * vy - (y0 - cy) * vx) >= 0.0
+        before_end = sign * (vx * (y1 - cy) - vy * (x1 - cx)) >= 0.0
+        inside = sweep >= 2.0 * math.pi or ((past_start and before_end) if sweep <= math.pi
+                                            else (past_start or before_end))
+        if inside:
+            return abs(math.hypot(vx, vy) - rho)
+        return min(math.hypot(px - x0, py - y0), math.hypot(px - x1, py - y1))
+
     def to_path_coords(self, x: float, y: float, s_guess=None, window=None) -> tuple[float, float]:
         """(s, d) in m of the inertial point (x, y) (scalars; optional scalar
         s_guess and window as in ``project``); raises PathDomainError (reason
@@ -442,6 +551,17 @@ class Path:
         if code != OK:
             raise PathDomainError(STATUS_REASON[code], (x, y), f"path of length {self.length:.6g} m")
         return float(proj.s[0]), float(proj.d[0])
+
+
+def _foot_constants(s0, length, kappa, x0, y0, psi0) -> tuple[float, ...]:
+    """One segment's row of ``Path._foot_table``: (s0, length, kappa, x0, y0, psi0, cos psi0,
+    sin psi0, and for an arc its centre cx, cy, the centre angle at its start less pi/2 turned,
+    the turn's sign and radius; 0 for those on a straight), computed as the search computes them."""
+    if kappa == 0.0:
+        return s0, length, kappa, x0, y0, psi0, math.cos(psi0), math.sin(psi0), 0.0, 0.0, 0.0, 0.0, 0.0
+    sign = math.copysign(1.0, kappa)
+    return (s0, length, kappa, x0, y0, psi0, math.cos(psi0), math.sin(psi0), x0 - math.sin(psi0) / kappa,
+            y0 + math.cos(psi0) / kappa, psi0 - sign * 0.5 * math.pi, sign, 1.0 / abs(kappa))
 
 
 def _norm(x, y):

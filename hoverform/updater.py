@@ -35,7 +35,7 @@ import numpy as np
 
 from .config import UpdaterConfig
 from .errors import ConfigError
-from .formation import slots
+from .formation import slot_gaps
 
 TRACK, SLOW, OFF = "track", "slow", "off"
 
@@ -78,7 +78,12 @@ def gains(cfg: UpdaterConfig, k2_signs: np.ndarray) -> Gains:
 
 def along_track(pos: np.ndarray, offsets: np.ndarray, psi_c: float) -> np.ndarray:
     """How far each craft is behind its slot p_c + Rot(psi_c) r_k, along the formation's heading (m)."""
-    return (slots(pos[0], psi_c, offsets) - pos) @ np.array([np.cos(psi_c), np.sin(psi_c)])
+    return behind(slot_gaps(pos, psi_c, offsets), psi_c)
+
+
+def behind(gaps: np.ndarray, psi_c: float) -> np.ndarray:
+    """``along_track`` from the slot gaps slot_k - p_k (``formation.slot_gaps``, (n, 2), m)."""
+    return gaps @ np.array([np.cos(psi_c), np.sin(psi_c)])
 
 
 def ekc(pos: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -89,7 +94,7 @@ def ekc(pos: np.ndarray, offsets: np.ndarray) -> np.ndarray:
 
 def safety_error(verr: np.ndarray) -> float:
     """E_m (m): the largest vector formation error of the members (verr (n + 1,), V_c first)."""
-    return float(np.max(verr[1:])) if len(verr) > 1 else 0.0
+    return float(verr[1:].max()) if len(verr) > 1 else 0.0
 
 
 def update(E: np.ndarray, Em: float, cfg: UpdaterConfig, g: Gains) -> tuple[str, np.ndarray]:

@@ -442,3 +442,59 @@ def test_windowed_search_of_a_few_points_equals_the_vectorised_search(path):
         assert np.array_equal(vec.psi[found], path.heading(vec.s[found]))    # the heading at s, as Path.heading
         seen |= set(vec.status[found].tolist())
     assert {OK, BEFORE_START, AFTER_END, NOT_UNIQUE} <= seen
+
+
+# --- a window inside one segment that holds the foot point needs no search ------
+
+@pytest.mark.parametrize("path", [THESIS, u_turn(), _loop_path()], ids=["thesis", "u_turn", "loops"])
+def test_a_foot_point_in_its_window_is_the_windowed_search_bit_for_bit(path):
+    rng = np.random.default_rng(31)
+    n = 4000
+    s = rng.uniform(-0.3, path.length + 0.3, n)
+    xy = path.to_world(np.clip(s, 0.0, path.length), rng.normal(0.0, rng.choice([1e-9, 0.05, 1.0, 3.0], n)))
+    xy[:40] = path.to_world(path.switch_points[rng.integers(0, len(path.switch_points), 40)], rng.normal(0.0, 1.0, 40))
+    centres = [(x0 - math.sin(h) / k, y0 + math.cos(h) / k)
+               for x0, y0, h, k in zip(path._x0, path._y0, path._psi0, path.segment_curvatures) if k]
+    xy[40:60] = np.array(centres)[rng.integers(0, len(centres), 20)] + rng.normal(0.0, 1e-3, (20, 2))
+    g = np.clip(s + rng.normal(0.0, 0.2, n), 0.0, path.length)
+    w = rng.choice([0.05, 0.4, 2.0, 20.0], n)
+    feet = path._feet(np.ascontiguousarray(xy.T), g - w, g + w)
+    searched = path._search(xy, g - w, g + w)
+    hit = feet.status == OK
+    assert 0.1 < hit.mean() < 0.9        # windows that hold their foot, and windows too short or too long
+    for name in ("s", "d", "status", "psi"):
+        assert np.array_equal(getattr(feet, name)[hit], getattr(searched, name)[hit]), name
+    assert not hit[40:60].any()          # near an arc's centre: searched
+    # point by point, in floats: also windows that reach into farther segments
+    one = [path._foot_point(*xy[k].tolist(), float(g[k] - w[k]), float(g[k] + w[k])) for k in range(n)]
+    by_point = np.array([o is not None for o in one])
+    assert by_point[hit].all() and by_point.sum() > hit.sum() and not by_point[40:60].any()
+    for k in np.flatnonzero(by_point):
+        assert one[k] == (searched.s[k], searched.d[k], OK, searched.psi[k])
+
+
+@pytest.mark.parametrize("path", [THESIS, u_turn(), _loop_path()], ids=["thesis", "u_turn", "loops"])
+def test_the_distance_to_one_segment_in_floats_is_the_vectorised_one(path):
+    rng = np.random.default_rng(41)
+    lo, hi = path.sample(400).min(axis=0) - 3.0, path.sample(400).max(axis=0) + 3.0
+    pts = rng.uniform(lo, hi, size=(300, 2))
+    every = path._segment_distances(np.ascontiguousarray(pts.T))
+    one = np.array([[path._distance_to_segment(i, *p.tolist()) for p in pts] for i in range(len(path.segments))])
+    assert np.allclose(one, every, rtol=0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("path", [THESIS, u_turn(), _loop_path()], ids=["thesis", "u_turn", "loops"])
+def test_windowed_projection_is_the_same_with_and_without_foot_points(path, monkeypatch):
+    rng = np.random.default_rng(37)
+    for n in (0, 3, 40):              # none, point by point, and vectorised
+        for _ in range(40):
+            s = rng.uniform(-0.3, path.length + 0.3, n)
+            xy = path.to_world(np.clip(s, 0.0, path.length), rng.normal(0.0, 1.0, n))
+            g, w = np.clip(s + rng.normal(0.0, 0.3, n), 0.0, path.length), float(rng.choice([0.1, 0.5, 3.0]))
+            with_feet = path.project(xy, g, w)
+            with monkeypatch.context() as m:
+                m.setattr(Path, "_feet", lambda self, xy, lo, hi: Projection(
+                    lo, lo, np.full(len(lo), NOT_UNIQUE), lo))
+                without = path.project(xy, g, w)
+            for name in ("s", "d", "status", "psi"):
+                assert np.array_equal(getattr(with_feet, name), getattr(without, name), equal_nan=True), name
