@@ -109,7 +109,7 @@ class _MPC:
             xs, Us = self.unpack(Z)
             self.prev = (node_pos[:, 0].copy(), Z)
             self.failures = 0
-            mode, inputs = SOLVED, Us[:, 0, :].copy()
+            mode, inputs = SOLVED, Us[:, 0, :]        # finite (res.finite); _clip makes a new array
         else:
             self.failures += 1
             if fallback is not None and self.failures <= self.max_failures:
@@ -118,7 +118,7 @@ class _MPC:
             else:
                 xs, Us = None, None
                 mode, inputs = BRAKING, braking(state, self.vp)
-        inputs = self._clip(inputs)
+        inputs = self._clip(inputs, finite=ok)
         hxy = (functools.partial(self.horizon_xy, node_pos, xs.copy()) if xs is not None    # made when drawn, later
                else functools.partial(np.repeat, state[:, None, :2].copy(), self.ocp.N, 1))
         t2 = time.perf_counter()
@@ -167,9 +167,11 @@ class _MPC:
         Z = np.asarray(z).reshape(n, N, -1)
         return Z[..., :-2], Z[..., -2:]
 
-    def _clip(self, U: np.ndarray) -> np.ndarray:
-        U = np.where(np.isfinite(U), U, 0.0)      # then each column clipped (np.clip's min(max(.)), one call)
-        return np.minimum(np.maximum(U, self.u_lo), self.u_hi)
+    def _clip(self, U: np.ndarray, finite: bool = False) -> np.ndarray:
+        """U (n, 2) within the input bounds, as a new array; non-finite entries as 0 unless ``finite``."""
+        if not finite:
+            U = np.where(np.isfinite(U), U, 0.0)
+        return np.minimum(np.maximum(U, self.u_lo), self.u_hi)    # each column clipped: np.clip's min(max(.))
 
     def _shifted(self, node_pos: np.ndarray, span: float):
         """Previous solution re-evaluated on the new nodes (held beyond its end): (states, inputs)."""

@@ -212,15 +212,14 @@ class Path:
         s, dist, slip = self._measure(p, seg, np.stack(ts), empty)
         return s, dist, slip, np.stack(centres) & ~empty
 
-    def _candidates_whole(self, p):
+    def _candidates_whole(self, p, dist):
         """``_candidates`` on the whole path, computed only where a nearest point can be: for
-        each point, on the segments within 2 tol of its nearest (``_segment_distances``). The
+        each point, on the segments within 2 tol of its nearest (dist: ``_segment_distances(p)``). The
         other candidates are left out: none of them is within tol of the nearest, so ``_search``
         picks the same one, bit for bit, as from every candidate. Each point's candidates keep
         their order (segment, then row) at the top of its column; the rows below are empty."""
         n = p.shape[1]
-        dist = self._segment_distances(p)
-        kept = dist <= dist.min(axis=0) + 2.0 * self.tol       # (segments, n)
+        kept = dist <= dist.min(axis=0) + 2.0 * self.tol       # (segments, n): dist, ``_segment_distances``
         # [0, length] for every point: a segment's end candidates are the same for all of them
         lo_s, hi_s = np.zeros(1), np.full(1, self.length)
         found, row = [], np.zeros(n, int)       # each point's candidates fill its column from the top
@@ -303,12 +302,34 @@ class Path:
         least slip is kept (near a switch point a clamped end of one segment
         and the foot point on the next are equally near; the foot is right).
         Two near candidates are two nearest points (NOT_UNIQUE) only if the
-        distance rises by more than tol between them.
+        distance rises by more than tol between them. On the whole path, a point
+        nearest to one segment's inside is given its foot there (``_whole_feet``).
         """
         xy = np.ascontiguousarray(p.T)       # x and y rows: NumPy's fast loops want contiguous operands
-        whole = np.all(lo_s <= 0.0) and np.all(hi_s >= self.length)
-        s_all, dist_all, slip_all, centre_all = (self._candidates_whole(xy) if whole
-                                                 else self._candidates(xy, lo_s, hi_s))
+        n = len(p)
+        if not (np.all(lo_s <= 0.0) and np.all(hi_s >= self.length)):
+            s, dist, status = self._choose(p, *self._candidates(xy, lo_s, hi_s))
+        else:
+            seg_dist = self._segment_distances(xy)
+            s = self._whole_feet(xy, seg_dist)
+            rest = np.flatnonzero(np.isnan(s))      # not one segment's foot: the candidates
+            dist, status = np.zeros(n), np.full(n, OK)          # the feet's distances: finite (not used)
+            if rest.size == n:
+                s, dist, status = self._choose(p, *self._candidates_whole(xy, seg_dist))
+            elif rest.size:
+                s[rest], dist[rest], status[rest] = self._choose(
+                    p[rest], *self._candidates_whole(xy[:, rest], seg_dist[:, rest]))
+        x, y, psi = self.pose(s)
+        ex, ey = xy[0] - x, xy[1] - y
+        cos, sin = np.cos(psi), np.sin(psi)
+        along = ex * cos + ey * sin
+        status[(s <= self.tol) & (along < -self.tol)] = BEFORE_START
+        status[(s >= self.length - self.tol) & (along > self.tol)] = AFTER_END
+        d = -ex * sin + ey * cos
+        return Projection(s, np.where(np.isfinite(dist), d, np.nan), status, psi)
+
+    def _choose(self, p, s_all, dist_all, slip_all, centre_all):
+        """(s, distance, status OK or NOT_UNIQUE) of points p (n, 2) from their candidates (m, n)."""
         dist = np.min(dist_all, axis=0)
         near = dist_all <= dist + self.tol
         best = np.argmin(np.where(near, slip_all, np.inf), axis=0)
@@ -321,14 +342,40 @@ class Path:
             if check.size:
                 rises = self._distance_rises(p[check], s[check], s_all[j, check], dist[check] + self.tol)
                 status[check[rises]] = NOT_UNIQUE
-        x, y, psi = self.pose(s)
-        ex, ey = xy[0] - x, xy[1] - y
-        cos, sin = np.cos(psi), np.sin(psi)
-        along = ex * cos + ey * sin
-        status[(s <= self.tol) & (along < -self.tol)] = BEFORE_START
-        status[(s >= self.length - self.tol) & (along > self.tol)] = AFTER_END
-        d = -ex * sin + ey * cos
-        return Projection(s, np.where(np.isfinite(dist), d, np.nan), status, psi)
+        return s, dist, status
+
+    def _whole_feet(self, xy, seg_dist) -> np.ndarray:
+        """The whole-path search's s of points xy (2, n) nearest to one segment only (every other
+        one more than 2 tol farther: ``_candidates_whole`` keeps none of them) at its foot there,
+        FOOT_MARGIN (+ 10 tol) inside the segment, on a straight or an arc of at most a half turn,
+        the point not within FOOT_CENTRE radii of the arc's centre; NaN elsewhere. There the
+        segment's ends are the only other candidates, and the foot is chosen over them as in
+        ``_feet``. The same arithmetic as the candidates': the same s, bit for bit."""
+        n = xy.shape[1]
+        best, nearest = seg_dist[0].copy(), np.zeros(n, np.intp)     # np.argmin over axis 0, row by row:
+        for i in range(1, len(seg_dist)):                              # a strided reduction is 5x slower
+            nearest[seg_dist[i] < best] = i
+            np.minimum(best, seg_dist[i], out=best)
+        one = (seg_dist <= best + 2.0 * self.tol).sum(axis=0) == 1
+        s = np.full(n, np.nan)
+        margin = FOOT_MARGIN + 10.0 * self.tol
+        for i in range(len(self._kappa)):
+            s0, length, kappa, x0, y0, _, cos0, sin0, cx, cy, phi0, sign, rho = self._foot_rows[i]
+            if abs(kappa) * length > math.pi:
+                continue
+            at = np.flatnonzero(one & (nearest == i))
+            if not at.size:
+                continue
+            px, py = xy[0, at], xy[1, at]
+            if kappa == 0.0:
+                t = (px - x0) * cos0 + (py - y0) * sin0
+                foot = (t >= margin) & (t <= length - margin)
+            else:
+                rx, ry = px - cx, py - cy
+                t = np.mod(sign * (np.arctan2(ry, rx) - phi0), 2.0 * math.pi) * rho    # from 0: lo + turn rho
+                foot = (t >= margin) & (t <= length - margin) & (rx * rx + ry * ry > (FOOT_CENTRE * rho) ** 2)
+            s[at[foot]] = np.minimum(self.switch_points[i] + t[foot], self.length)
+        return s
 
     def _search_few(self, p, lo_s, hi_s) -> Projection:
         """``_search`` on windows for a few points (tracking a small formation), one point at a time

@@ -401,12 +401,17 @@ def test_whole_path_search_equals_the_search_over_every_candidate(path, monkeypa
     centres = [(x0 - math.sin(h) / k, y0 + math.cos(h) / k)
                for x0, y0, h, k in zip(path._x0, path._y0, path._psi0, path.segment_curvatures) if k]
     pts[40:60] = np.array(centres)[rng.integers(0, len(centres), 20)] + rng.normal(0.0, 1e-12, (20, 2))
+    with_feet = path.project(pts)
+    feet = path._whole_feet(np.ascontiguousarray(pts.T), path._segment_distances(np.ascontiguousarray(pts.T)))
+    assert 0.1 < np.isfinite(feet).mean() < 0.99 and not np.isfinite(feet[40:60]).any()   # arcs past a half turn: none
+    monkeypatch.setattr(Path, "_whole_feet", lambda self, xy, dist: np.full(xy.shape[1], np.nan))
     pruned = path.project(pts)
     monkeypatch.setattr(Path, "_candidates_whole",
-                        lambda self, xy: self._candidates(xy, np.zeros(xy.shape[1]), np.full(xy.shape[1], self.length)))
+                        lambda self, xy, dist: self._candidates(xy, np.zeros(xy.shape[1]), np.full(xy.shape[1], self.length)))
     every = path.project(pts)
-    assert np.array_equal(pruned.s, every.s) and np.array_equal(pruned.d, every.d, equal_nan=True)
-    assert np.array_equal(pruned.status, every.status)
+    for got in (pruned, with_feet):      # candidates pruned, and the feet of one segment taken without them
+        assert np.array_equal(got.s, every.s) and np.array_equal(got.d, every.d, equal_nan=True)
+        assert np.array_equal(got.status, every.status) and np.array_equal(got.psi, every.psi, equal_nan=True)
     assert {OK, NOT_UNIQUE} <= set(pruned.status.tolist())
 
 
