@@ -106,7 +106,7 @@ def update(E: np.ndarray, Em: float, cfg: UpdaterConfig, g: Gains) -> tuple[str,
     if Em >= cfg.t1:
         return OFF, np.zeros_like(ones)
     hi = np.inf if cfg.factor_max is None else cfg.factor_max
-    shape = np.clip(1.0 + g.K2 * E, cfg.factor_min, hi)
+    shape = np.minimum(np.maximum(1.0 + g.K2 * E, cfg.factor_min), hi)      # np.clip, without its wrapper
     if Em >= cfg.t2:
         return SLOW, (1.0 - g.K1 * cfg.t2) * (shape if cfg.slow_shape else ones)
     return TRACK, shape
