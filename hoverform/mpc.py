@@ -195,6 +195,7 @@ class SpatialMPC(_MPC):
         super().__init__(ocp, solver, mpc, vp, max_failures, n_craft)
         self.refs, self.path = refs, path
         self.s_max = path.length
+        self.node_gaps = (ocp.coll.tau + 1.0) * mpc.horizon / 2.0      # the nodes' arc lengths ahead of the craft (m)
 
     def initial_xi(self, state: np.ndarray, coords: np.ndarray, kappa0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Measured xi = (u, v, r, d, e); a stalled craft (s' < 2 sdot_min) is lifted to
@@ -210,9 +211,9 @@ class SpatialMPC(_MPC):
 
     def control(self, t: float, state: np.ndarray, coords: np.ndarray, factor: np.ndarray) -> Plan:
         t_start = time.perf_counter()
-        H, coll, refs = self.mpc.horizon, self.ocp.coll, self.refs
+        H, refs = self.mpc.horizon, self.refs
         s_now, slot = coords[:, :1], refs.slot_s_at(coords[0, 0])[:, None]
-        s_nodes = np.minimum(s_now + (coll.tau + 1.0) * H / 2.0, self.s_max)
+        s_nodes = np.minimum(s_now + self.node_gaps, self.s_max)
         s_slot = slot + (s_nodes - s_now)      # speeds are read along each slot's own horizon (slot_s_at)
         N = s_nodes.shape[1]
         # one look-up, by columns: the nodes and the craft now (kappa, d_ref), its slot's nodes and
@@ -220,8 +221,8 @@ class SpatialMPC(_MPC):
         w = refs.weights(np.concatenate([s_nodes, s_now, s_slot, slot], axis=1))
         kap, dref = refs.interpolate("kappa", w, slice(0, N)), refs.interpolate("d_ref", w, slice(0, N + 1))
         ur = refs.interpolate("u_r", w, slice(N + 1, None))
-        reference = {"s": s_now[:, 0], "d_ref": dref[:, N], "u_r": ur[:, N],
-                     "d_exact": refs.interpolate("d_exact", w, slice(N, N + 1))[:, 0]}
+        d_exact = dref[:, N] if refs.d_ref is refs.d_exact else refs.interpolate("d_exact", w, slice(N, N + 1))[:, 0]
+        reference = {"s": s_now[:, 0], "d_ref": dref[:, N], "u_r": ur[:, N], "d_exact": d_exact}
         dref = dref[:, :N]
         xi0, self.stalled = self.initial_xi(state, coords, kap[:, 0])
         uref = ur[:, :N] * factor[:, None]

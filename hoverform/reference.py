@@ -346,14 +346,14 @@ class References:
         craft's breaks (``_searched``). Flat indices, on flat operands: ``take`` gathers 3x
         faster than [row, node], and NumPy's loops over (n, 1) against (n, k) are short."""
         s = np.asarray(s, float)
-        lo, top, rows = self._rows(craft, s[0].size if s.ndim > 1 else 1)
+        lo, top, rows, first_cell, first_node = self._rows(craft, s[0].size if s.ndim > 1 else 1)
         x = np.minimum(np.maximum(s.reshape(-1), lo), top)        # np.clip, without its wrapper's cost
         i = np.minimum(((x - lo) / self.grid).astype(int), self.M - 2)
         x0, x1 = lo + self.grid * i, lo + self.grid * (i + 1)      # the uniform nodes either side
-        cell = rows * self.M + i
+        cell = first_cell + i
         below = self._flat("breaks_below")
         before = below.take(cell)
-        k, f = rows * self.d_exact.shape[1] + i + before, (x - x0) / (x1 - x0)
+        k, f = first_node + i + before, (x - x0) / (x1 - x0)
         odd = (below.take(cell + 1) != before) | (x < x0) | (x > x1)
         if odd.any():
             at = np.flatnonzero(odd)
@@ -374,14 +374,15 @@ class References:
         return rows * self.d_exact.shape[1] + i + before, f
 
     def _rows(self, craft, cols: int):
-        """(s_lo, last uniform node, craft) of every flat look-up, for ``cols`` look-ups a craft of
-        rows ``craft``; kept for every craft (craft None), the look-up of every step."""
+        """(s_lo, last uniform node, craft, the craft's first cell in ``breaks_below`` and first node
+        in a table) of every flat look-up, for ``cols`` look-ups a craft of rows ``craft``; kept for
+        every craft (craft None), the look-up of every step."""
         every = self.__dict__.setdefault("_rows_every", {})      # cols -> the rows of every craft
         if craft is None and cols in every:
             return every[cols]
         rows = np.repeat(np.arange(len(self.s_lo)) if craft is None else np.asarray(craft), cols)
         lo = self.s_lo[rows]
-        out = lo, lo + self.grid * (self.M - 1), rows
+        out = lo, lo + self.grid * (self.M - 1), rows, rows * self.M, rows * self.d_exact.shape[1]
         if craft is None:
             every[cols] = out
         return out

@@ -225,7 +225,7 @@ def test_breaks_counted_at_the_uniform_nodes_give_the_searched_look_up(coarse):
                         nodes, np.nextafter(nodes, -np.inf), np.nextafter(nodes, np.inf),
                         brk, np.nextafter(brk, -np.inf), np.nextafter(brk, np.inf)], axis=1)
     k, f = refs.weights(s)
-    lo, top_, rows = refs._rows(None, s.shape[1])
+    lo, top_, rows = refs._rows(None, s.shape[1])[:3]
     x = np.clip(s.ravel(), lo, top_)
     i = np.minimum(((x - lo) / refs.grid).astype(int), M - 2)
     k_all, f_all = refs._searched(x, rows, i, lo + refs.grid * i, lo + refs.grid * (i + 1))
