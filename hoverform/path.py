@@ -94,6 +94,7 @@ class Path:
         self.switch_points.flags.writeable = False
         self.length = float(self.switch_points[-1])
         self.tol = TOL * max(1.0, self.length)
+        self._foot_margin = FOOT_MARGIN + 10.0 * self.tol   # m: how far inside its window a foot must lie
         poses = [self.start_pose]
         for seg in self.segments[:-1]:
             poses.append(tuple(float(v) for v in advance(*poses[-1], seg.curvature, seg.length)))
@@ -358,7 +359,7 @@ class Path:
             np.minimum(best, seg_dist[i], out=best)
         one = (seg_dist <= best + 2.0 * self.tol).sum(axis=0) == 1
         s = np.full(n, np.nan)
-        margin = FOOT_MARGIN + 10.0 * self.tol
+        margin = self._foot_margin
         for i in range(len(self._kappa)):
             s0, length, kappa, x0, y0, _, cos0, sin0, cx, cy, phi0, sign, rho = self._foot_rows[i]
             if abs(kappa) * length > math.pi:
@@ -475,18 +476,17 @@ class Path:
             raise ValueError(f"s_guess={s_guess!r} must be finite")
         if not (math.isfinite(w) and w > 0.0):
             raise ValueError(f"window={window!r} must be finite and > 0 (m)")
-        lo, hi = g - w, g + w
         if 0 < n <= FEW:    # point by point in floats: NumPy's cost per call, not arithmetic, dominates there
             found = [self._foot_point(x, y, c - w, c + w) for (x, y), c in zip(p.tolist(), g.tolist())]
             rest = np.array([k for k, f in enumerate(found) if f is None], int)
             s, d, status, psi = zip(*(f or (0.0, 0.0, NOT_UNIQUE, 0.0) for f in found))
             feet = Projection(np.array(s), np.array(d), np.array(status), np.array(psi))
         else:
-            feet = self._feet(np.ascontiguousarray(p.T), lo, hi)
+            feet = self._feet(np.ascontiguousarray(p.T), g - w, g + w)
             rest = np.flatnonzero(feet.status != OK)     # not a foot point: searched
         if rest.size == 0:
             return feet
-        searched = self._searched_windows(p[rest], lo[rest], hi[rest])
+        searched = self._searched_windows(p[rest], g[rest] - w, g[rest] + w)
         if rest.size == n:
             return searched
         s, d, status, psi = feet.s.copy(), feet.d.copy(), feet.status.copy(), feet.psi.copy()
@@ -532,7 +532,7 @@ class Path:
         rx, ry = px - cx, py - cy          # about the arc's centre (0 on a straight: not used)
         turn = np.mod(sign * (np.arctan2(ry, rx) - (phi0 + kappa * lo)), 2.0 * math.pi)   # as ``_arc_candidates``
         t = np.where(straight, (px - x0) * cos0 + (py - y0) * sin0, lo + turn * rho)
-        margin = FOOT_MARGIN + 10.0 * self.tol
+        margin = self._foot_margin
         foot = (one & (t - lo >= margin) & (hi - t >= margin) & (np.abs(kappa) * (hi - lo) <= math.pi)
                 & (straight | (rx * rx + ry * ry > (FOOT_CENTRE * rho) ** 2)))
         t = np.where(foot, t, 0.0)
@@ -559,7 +559,7 @@ class Path:
                 return None
             t = lo + float(np.mod(sign * (np.arctan2(ry, rx) - (phi0 + kappa * lo)), 2.0 * math.pi)) * rho
             gap = abs(math.sqrt(r2) - rho)
-        margin = FOOT_MARGIN + 10.0 * self.tol
+        margin = self._foot_margin
         if t - lo < margin or hi - t < margin:
             return None
         for i in range(bisect.bisect_right(self._switch_inner, lo_s), bisect.bisect_right(self._switch_inner, hi_s) + 1):

@@ -377,11 +377,15 @@ def _loop_path():
                                   Segment("L", 14.0, 0.5), Segment("S", 2.0, 0.0)))
 
 
+def _points_around(path, n, seed):
+    """n random points (n, 2) in the path's bounding box widened by 3 m."""
+    lo, hi = path.sample(400).min(axis=0) - 3.0, path.sample(400).max(axis=0) + 3.0
+    return np.random.default_rng(seed).uniform(lo, hi, size=(n, 2))
+
+
 @pytest.mark.parametrize("path", [THESIS, u_turn(), _loop_path()], ids=["thesis", "u_turn", "loops"])
 def test_segment_distances_agree_with_dense_samples(path):
-    rng = np.random.default_rng(17)
-    lo, hi = path.sample(400).min(axis=0) - 3.0, path.sample(400).max(axis=0) + 3.0
-    pts = rng.uniform(lo, hi, size=(400, 2))
+    pts = _points_around(path, 400, 17)
     cheap = path._segment_distances(np.ascontiguousarray(pts.T))
     for i, (s0, s1) in enumerate(zip(path.switch_points[:-1], path.switch_points[1:])):
         dense = path.position(np.linspace(s0, s1, 20_001))
@@ -480,9 +484,7 @@ def test_a_foot_point_in_its_window_is_the_windowed_search_bit_for_bit(path):
 
 @pytest.mark.parametrize("path", [THESIS, u_turn(), _loop_path()], ids=["thesis", "u_turn", "loops"])
 def test_the_distance_to_one_segment_in_floats_is_the_vectorised_one(path):
-    rng = np.random.default_rng(41)
-    lo, hi = path.sample(400).min(axis=0) - 3.0, path.sample(400).max(axis=0) + 3.0
-    pts = rng.uniform(lo, hi, size=(300, 2))
+    pts = _points_around(path, 300, 41)
     every = path._segment_distances(np.ascontiguousarray(pts.T))
     one = np.array([[path._distance_to_segment(i, *p.tolist()) for p in pts] for i in range(len(path.segments))])
     assert np.allclose(one, every, rtol=0.0, atol=1e-12)
