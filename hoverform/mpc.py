@@ -25,18 +25,20 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from . import codegen
 from .collocation import MAX_SHIFT_POINTS
 from .config import MpcConfig, SolverConfig
-from .ocp.spatial import SpatialOCP
+from .ocp.spatial import NZ, SpatialOCP
 from .ocp.temporal import TemporalOCP
 from .formation import rotate
 from .path import Path
 from .reference import References
 from .solvers import make as make_solver
 from .solvers.base import SolveResult, Solver
+from .spatial import N_XI
 from .vehicle import VehicleParams
 
 SOLVED, FALLBACK, BRAKING = "solved", "fallback", "braking"
@@ -74,6 +76,24 @@ def braking(state: np.ndarray, vp: VehicleParams) -> np.ndarray:
     return np.stack([np.full(len(state), vp.tau1_min), tau2], axis=1)
 
 
+NUMPY_OPS = (np.minimum, np.maximum, np.sin, np.cos)
+SX_OPS = (ca.fmin, ca.fmax, ca.sin, ca.cos)
+E_CLIP = 1.2        # rad: the measured heading error the spatial model is given at most
+
+
+def lifted_surge(u, v, d, e, kappa0, sdot_min: float, ops=NUMPY_OPS):
+    """(u_0, e_0, stalled): the node-0 surge speed u (m/s) and heading error e (rad) of a craft
+    measured at (u, v, d, e) on a path of curvature kappa0 (1/m). e is clipped to +-E_CLIP; a
+    stalled craft (progress s' < 2 sdot_min) has u lifted to give s' = 2 sdot_min, so that the
+    spatial model stays defined. In the arithmetic ``ops`` (min, max, sin, cos): NumPy on arrays,
+    CasADi on SX (the compiled step data), the same operations in the same order."""
+    fmin, fmax, sin, cos = ops
+    e = fmin(fmax(e, -E_CLIP), E_CLIP)
+    q = fmax(1 - d * kappa0, 0.2)
+    floor = (2 * sdot_min * q + v * sin(e)) / cos(e)
+    return fmax(u, floor), e, u < floor
+
+
 class _MPC:
     """Warm start, fallback and timing shared by both formulations."""
 
@@ -87,16 +107,21 @@ class _MPC:
         self.u_lo, self.u_hi = np.array([vp.tau1_min, -vp.tau2_max]), np.array([vp.tau1_max, vp.tau2_max])   # (2,) input box
         self.prev = None            # (t0 or s0 per craft, the plan (n, N, per node: states, inputs))
         self.rescue = None          # full-NLP solver of the same OCP, for a failed RTI step
-        # the warm start's interpolation compiled on all craft (beside the solver's own functions),
-        # where the solver compiles those (the real-time iterations' ``codegen``) and N is small
-        N = ocp.N
-        per_node = ocp.nlp.x.numel() // (ocp.n_craft * N)
-        interp = (ocp.coll.interpolation_function(per_node)
-                  if getattr(solver.options, "codegen", False) and N <= MAX_SHIFT_POINTS else None)
-        if interp is not None:
-            codegen.prepare(interp, self.n_craft)
+        # the warm start compiled on all craft (beside the solver's own functions), where the
+        # solver compiles those (the real-time iterations' ``codegen``) and N is small
+        fast = getattr(solver.options, "codegen", False) and ocp.N <= MAX_SHIFT_POINTS
+        fn = self.warm_function() if fast else None
+        if fn is not None:
+            codegen.prepare(fn, self.n_craft)
         solver.build(ocp.nlp)
-        self.interpolate = codegen.batched(interp, self.n_craft) if interp is not None else None
+        self.warm = codegen.batched(fn, self.n_craft) if fn is not None else None
+
+    def warm_function(self) -> ca.Function:
+        """SX function of one craft that the controller runs compiled on all craft at once: here
+        the warm start's interpolation (tau_new (N,), the previous plan (per node, N)) -> the plan
+        at tau_new (``Collocation.interpolation_function``)."""
+        N = self.ocp.N
+        return self.ocp.coll.interpolation_function(self.ocp.nlp.x.numel() // (self.ocp.n_craft * N))
 
     def _finish(self, res, t_params, node_pos, fallback, state) -> Plan:
         t1 = time.perf_counter()
@@ -173,14 +198,16 @@ class _MPC:
             U = np.where(np.isfinite(U), U, 0.0)
         return np.minimum(np.maximum(U, self.u_lo), self.u_hi)    # each column clipped: np.clip's min(max(.))
 
-    def _shifted(self, node_pos: np.ndarray, span: float):
-        """Previous solution re-evaluated on the new nodes (held beyond its end): (states, inputs)."""
+    def _shifted(self, node_pos: np.ndarray, span: float, interpolate=None):
+        """Previous solution re-evaluated on the new nodes (held beyond its end): (states, inputs);
+        by ``interpolate`` (the compiled interpolation function) where given, else by
+        ``interpolation_matrix``."""
         if self.prev is None:
             return None
         p0, Z = self.prev
         tau_new = np.minimum(np.maximum(2.0 * (node_pos - p0[:, None]) / span - 1.0, -1.0), 1.0)   # np.clip's min(max(.))
-        if self.interpolate is not None and np.isfinite(tau_new).all():
-            Z = self.interpolate(tau_new, Z)[0].reshape(Z.shape)
+        if interpolate is not None and np.isfinite(tau_new).all():
+            Z = interpolate(tau_new, Z)[0].reshape(Z.shape)
         else:       # interpolation_matrix also names a non-finite tau_new
             N = self.ocp.N
             Z = self.ocp.coll.interpolation_matrix(tau_new.ravel()).reshape(-1, N, N) @ Z    # (n, N, N) @ (n, N, nz)
@@ -196,22 +223,55 @@ class SpatialMPC(_MPC):
         self.refs, self.path = refs, path
         self.s_max = path.length
         self.node_gaps = (ocp.coll.tau + 1.0) * mpc.horizon / 2.0      # the nodes' arc lengths ahead of the craft (m)
+        self._no_plan = np.zeros((self.n_craft, NZ * ocp.N))     # step_data's plan before the first
+
+    def warm_function(self) -> ca.Function:
+        """SX function of one craft that ``step_data`` runs compiled on all craft at once:
+        (measured state (6,), path coordinates s, d, e (3,), kappa, d_ref, u_r at the nodes (N,)
+        each, speed factor, the nodes' arc lengths (N,), the previous plan's s_0 and plan (NZ, N))
+        -> (NLP parameters (N_XI + 3 N,), warm guess (NZ N,), stalled): the arithmetic of
+        ``step_data``'s NumPy path, the same operations in the same order."""
+        N, H = self.ocp.N, self.mpc.horizon
+        state, coords, factor, p0 = ca.SX.sym("state", 6), ca.SX.sym("coords", 3), ca.SX.sym("factor"), ca.SX.sym("p0")
+        kap, dref, ur, nodes = (ca.SX.sym(k, N) for k in ("kappa", "d_ref", "u_r", "nodes"))
+        plan = ca.SX.sym("plan", NZ, N)
+        u0, e, stalled = lifted_surge(state[3], state[4], coords[1], coords[2], kap[0], self.mpc.sdot_min, SX_OPS)
+        xi0 = ca.vertcat(u0, state[4], state[5], coords[1], e)
+        tau = ca.fmin(ca.fmax(2.0 * (nodes - p0) / H - 1.0, -1.0), 1.0)      # as _shifted
+        shifted = self.ocp.coll.interpolation_function(NZ)(tau, plan)
+        guess = ca.horzcat(ca.vertcat(xi0, shifted[N_XI:, 0]), shifted[:, 1:])
+        return ca.Function("spatial_step_data", [state, coords, kap, dref, ur, factor, nodes, p0, plan],
+                           [ca.vertcat(xi0, kap, dref, ur * factor), ca.vec(guess), stalled])
 
     def initial_xi(self, state: np.ndarray, coords: np.ndarray, kappa0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Measured xi = (u, v, r, d, e); a stalled craft (s' < 2 sdot_min) is lifted to
-        s' = 2 sdot_min so that the spatial model stays defined (flagged in the result)."""
-        u, v, d = state[:, 3], state[:, 4], coords[:, 1]
+        """Measured xi = (u, v, r, d, e) (n, 5), u and e as ``lifted_surge`` gives them, and
+        whether each craft was lifted (stalled, flagged in the result)."""
         xi = np.empty((len(state), 5))
-        xi[:, 1:3], xi[:, 3] = state[:, 4:6], d                                # v, r, d
-        e = xi[:, 4] = np.minimum(np.maximum(coords[:, 2], -1.2), 1.2)       # np.clip, without its wrapper
-        q = np.maximum(1 - d * kappa0, 0.2)
-        floor = (2 * self.mpc.sdot_min * q + v * np.sin(e)) / np.cos(e)
-        xi[:, 0] = np.maximum(u, floor)
-        return xi, u < floor
+        xi[:, 1:3], xi[:, 3] = state[:, 4:6], coords[:, 1]                   # v, r, d
+        xi[:, 0], xi[:, 4], stalled = lifted_surge(state[:, 3], state[:, 4], coords[:, 1], coords[:, 2], kappa0,
+                                                   self.mpc.sdot_min)
+        return xi, stalled
+
+    def step_data(self, state, coords, kap, dref, ur, factor, s_nodes) -> tuple[np.ndarray, tuple | None, np.ndarray]:
+        """(NLP parameters (n, N_XI + 3 N), the previous plan shifted to the nodes s_nodes with node
+        0 the measurement (states, inputs) or None, stalled (n,)) from the measured state (n, 6),
+        path coordinates (n, 3), kappa, d_ref and u_r at the nodes (n, N) and the speed factors
+        (n,): in one compiled call where the controller has it (``warm``), else in NumPy (which
+        names non-finite nodes)."""
+        if self.warm is not None and np.isfinite(s_nodes).all():
+            p0, plan = self.prev if self.prev is not None else (s_nodes[:, 0], self._no_plan)
+            P, guess, stalled = self.warm(state, coords, kap, dref, ur, factor, s_nodes, p0, plan)
+            return P, (self.unpack(guess) if self.prev is not None else None), stalled[:, 0] != 0.0
+        xi0, stalled = self.initial_xi(state, coords, kap[:, 0])
+        P = self.ocp.params(xi0, kap, dref, ur * factor[:, None]).reshape(len(state), -1)
+        shifted = self._shifted(s_nodes, self.mpc.horizon)
+        if shifted is not None:
+            shifted[0][:, 0, :] = xi0
+        return P, shifted, stalled
 
     def control(self, t: float, state: np.ndarray, coords: np.ndarray, factor: np.ndarray) -> Plan:
         t_start = time.perf_counter()
-        H, refs = self.mpc.horizon, self.refs
+        refs = self.refs
         s_now, slot = coords[:, :1], refs.slot_s_at(coords[0, 0])[:, None]
         s_nodes = np.minimum(s_now + self.node_gaps, self.s_max)
         s_slot = slot + (s_nodes - s_now)      # speeds are read along each slot's own horizon (slot_s_at)
@@ -223,17 +283,12 @@ class SpatialMPC(_MPC):
         ur = refs.interpolate("u_r", w, slice(N + 1, None))
         d_exact = dref[:, N] if refs.d_ref is refs.d_exact else refs.interpolate("d_exact", w, slice(N, N + 1))[:, 0]
         reference = {"s": s_now[:, 0], "d_ref": dref[:, N], "u_r": ur[:, N], "d_exact": d_exact}
-        dref = dref[:, :N]
-        xi0, self.stalled = self.initial_xi(state, coords, kap[:, 0])
-        uref = ur[:, :N] * factor[:, None]
-        p = self.ocp.params(xi0, kap, dref, uref)
-        shifted = self._shifted(s_nodes, H)      # the warm guess, and the fallback plan either way
-        if shifted is not None:
-            shifted[0][:, 0, :] = xi0
+        P, shifted, self.stalled = self.step_data(state, coords, kap, dref[:, :N], ur[:, :N], factor, s_nodes)
+        xi0, uref = P[:, :N_XI], P[:, N_XI + 2 * N:]
         warm = self.mpc.warm_start and shifted
         x0 = self.ocp.pack(*shifted) if warm else self.cold_guess(xi0, uref)
         t_params = time.perf_counter() - t_start
-        res = self._solve(p, x0, (lambda: self.cold_guess(xi0, uref)) if warm else None)
+        res = self._solve(P.ravel(), x0, (lambda: self.cold_guess(xi0, uref)) if warm else None)
         plan = self._finish(res, t_params, s_nodes, shifted, state)
         plan.stalled, plan.reference = self.stalled.copy(), reference
         return plan
@@ -293,7 +348,7 @@ class TemporalMPC(_MPC):
         p = self.ocp.params(x0, pos[..., 0], pos[..., 1], u, rel[..., 0], rel[..., 1])
         n = self.n_craft
         tn = np.broadcast_to(t_nodes, (n, coll.n))
-        shifted = self._shifted(tn, T)
+        shifted = self._shifted(tn, T, self.warm)
         if shifted is not None:
             shifted[0][:, 0, :] = x0
         warm = self.mpc.warm_start and shifted
