@@ -352,11 +352,13 @@ class LaneFunction:
     """An SX function compiled to run on n blocks, ``lanes`` at a time (:func:`lanes_source`).
 
     ``lf(*inputs)``: input i as n rows of its nonzeros ((n, nnz_i), C order; one row for the
-    ``shared`` ones); returns each output as a new (n, nnz_out) array (views of one new buffer).
+    ``shared`` ones); returns each output as a new (n, nnz_out) array (views of one new buffer),
+    or with ``reuse`` as views of one buffer kept for every call (valid until the next call: for
+    outputs used up before it, without a buffer and its views made each call).
     The same arithmetic as CasADi's VM, lane by lane (no fused multiply-add), so the same bits.
     An input that is the very array of the last call (a constant) keeps its address."""
 
-    def __init__(self, fn: ca.Function, n: int, lib: Path, lanes: int, shared=()):
+    def __init__(self, fn: ca.Function, n: int, lib: Path, lanes: int, shared=(), reuse: bool = False):
         self.fn, self.n, self.lanes, self.shared = fn, n, lanes, set(shared)
         self._f = getattr(ctypes.CDLL(str(lib)), fn.name())
         self._f.restype, self._f.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_longlong]
@@ -366,9 +368,19 @@ class LaneFunction:
         self._arg = (ctypes.c_void_p * fn.n_in())()
         self._res = (ctypes.c_void_p * fn.n_out())()
         self._last = [None] * fn.n_in()      # the arrays whose addresses _arg holds (where no copy was made)
+        self._kept = self._outputs() if reuse else None
+
+    def _outputs(self) -> list[np.ndarray]:
+        """A new buffer of every output, its address in ``_res``: the outputs as its views."""
+        at, n = self._at, self.n
+        buf = np.empty(at[-1])
+        base = _address(buf)
+        for i in range(len(self._nout)):
+            self._res[i] = base + 8 * at[i]
+        return [buf[at[i]:at[i + 1]].reshape(n, m) for i, m in enumerate(self._nout)]
 
     @classmethod
-    def make(cls, fn: ca.Function, n: int, shared=(), wait: bool = True) -> "LaneFunction | None":
+    def make(cls, fn: ca.Function, n: int, shared=(), wait: bool = True, reuse: bool = False) -> "LaneFunction | None":
         """``fn`` on n blocks in lanes, or None where it has no lanes (Unsupported) or fails to
         compile; with ``wait`` false, None after starting its compiler (``prepare``)."""
         lanes = min(LANES, 1 << int(math.log2(n)))
@@ -381,7 +393,7 @@ class LaneFunction:
         parts = min(os.cpu_count() or 1, 1 + fn.n_instructions() // PART)
         lib = _compile(f"{fn.name()}_lanes{lanes}", key, lambda: lanes_source(fn, lanes, shared), LANE_FLAGS,
                        fallback="CasADi's map", wait=wait, parts=parts)
-        return None if lib is None else cls(fn, n, lib, lanes, shared)
+        return None if lib is None else cls(fn, n, lib, lanes, shared, reuse)
 
     def __call__(self, *inputs) -> list[np.ndarray]:
         last, keep = self._last, []
@@ -394,14 +406,10 @@ class LaneFunction:
             self._arg[i] = _address(a)
             last[i] = x if a is x else None
             keep.append(a)          # alive until the call is done
-        at, n = self._at, self.n
-        buf = np.empty(at[-1])
-        base = _address(buf)
-        for i in range(len(self._nout)):
-            self._res[i] = base + 8 * at[i]
-        if self._f(self._arg, self._res, n):     # n >= lanes by make(): only malloc can fail
+        out = self._kept or self._outputs()
+        if self._f(self._arg, self._res, self.n):     # n >= lanes by make(): only malloc can fail
             raise RuntimeError(f"{self.fn.name()} failed (no memory for its work array)")
-        return [buf[at[i]:at[i + 1]].reshape(n, m) for i, m in enumerate(self._nout)]
+        return out
 
 
 def _address(a: np.ndarray) -> int:
@@ -416,13 +424,15 @@ def _address(a: np.ndarray) -> int:
 class MappedFunction:
     """``fn`` on n blocks as CasADi's ``map`` (compiled or on its VM), called as a LaneFunction."""
 
-    def __init__(self, fn: ca.Function, n: int, shared=(), compile: bool = True, opt: str = OPT):
-        self.n = n
+    def __init__(self, fn: ca.Function, n: int, shared=(), compile: bool = True, opt: str = OPT,
+                 reuse: bool = False):
+        self.n, self.reuse = n, reuse
         mapped = fn.map(f"{fn.name()}_{n}", "serial", n, sorted(shared), []) if n > 1 else fn
         self.call = function(mapped, compile, opt)
 
     def __call__(self, *inputs) -> list[np.ndarray]:
-        return [np.reshape(o, (self.n, -1)).copy() for o in self.call(*inputs)]
+        out = [np.reshape(o, (self.n, -1)) for o in self.call(*inputs)]
+        return out if self.reuse else [o.copy() for o in out]
 
 
 def prepare(fn: ca.Function, n: int, shared=(), compile: bool = True) -> None:
@@ -432,9 +442,10 @@ def prepare(fn: ca.Function, n: int, shared=(), compile: bool = True) -> None:
         LaneFunction.make(fn, n, shared, wait=False)
 
 
-def batched(fn: ca.Function, n: int, shared=(), compile: bool = True, opt: str = OPT):
+def batched(fn: ca.Function, n: int, shared=(), compile: bool = True, opt: str = OPT, reuse: bool = False):
     """``fn`` on n blocks: inputs as n rows of nonzeros (one row for ``shared``), outputs as
-    (n, nnz_out) arrays. In lanes (:class:`LaneFunction`) where fn is an SX function of
-    instructions the lanes have and n >= 2, else CasADi's map (compiled at ``opt``, or on its VM)."""
-    lf = LaneFunction.make(fn, n, shared) if compile and n >= 2 else None
-    return lf if lf is not None else MappedFunction(fn, n, shared, compile, opt)
+    (n, nnz_out) arrays, new every call or (``reuse``) valid until the next. In lanes
+    (:class:`LaneFunction`) where fn is an SX function of instructions the lanes have and n >= 2,
+    else CasADi's map (compiled at ``opt``, or on its VM)."""
+    lf = LaneFunction.make(fn, n, shared, reuse=reuse) if compile and n >= 2 else None
+    return lf if lf is not None else MappedFunction(fn, n, shared, compile, opt, reuse)

@@ -114,7 +114,7 @@ class _MPC:
         if fn is not None:
             codegen.prepare(fn, self.n_craft)
         solver.build(ocp.nlp)
-        self.warm = codegen.batched(fn, self.n_craft) if fn is not None else None
+        self.warm = codegen.batched(fn, self.n_craft, reuse=True) if fn is not None else None   # used up in its step
 
     def warm_function(self) -> ca.Function:
         """SX function of one craft that the controller runs compiled on all craft at once: here

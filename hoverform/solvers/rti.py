@@ -132,14 +132,16 @@ class RealTimeIteration(Solver):
             codegen.prepare(fn, n, shared, o.codegen)
         self.H_nz = np.array(H.nonzeros())
         self.consts = (np.r_[lbz, lbg], np.r_[ubz, ubg]) + ((*self.first.consts, self.H_nz) if self.first else ())
-        self.lin, self.cost = (codegen.batched(fn, n, shared, o.codegen) for fn, shared in compiled)
+        # the linearisation's outputs are used up within its step: one buffer kept for every call
+        self.lin, self.cost = (codegen.batched(fn, n, shared, o.codegen, reuse=fn is lin) for fn, shared in compiled)
         self.started = False
 
     def qp_at(self, X: np.ndarray, P: np.ndarray):
         """The blocks' QPs at the guess X (n, nz) and parameters P (n, np): (q, J's nonzeros, bl, bu)
         in the back end's form (bounds on [dz; J dz], unclipped; assembled into one QP for a
-        whole-QP back end) and the cost f (n,), per block."""
-        return self._qp(self.lin(X, P, *self.consts))
+        whole-QP back end) and the cost f (n,), per block; arrays of their own (the linearisation
+        writes every call into one buffer)."""
+        return tuple(np.array(a) for a in self._qp(self.lin(X, P, *self.consts)))
 
     def _qp(self, lin: list):
         """``qp_at``'s QPs from the linearisation's outputs."""
