@@ -402,6 +402,31 @@ def test_the_lanes_give_the_vms_bits_block_by_block(tmp_path, monkeypatch, n):
         lf(X[:2], c)
 
 
+@pytest.mark.parametrize("lanes", [True, False], ids=["lanes", "map"])
+def test_reused_outputs_are_one_buffer_and_new_outputs_are_each_calls_own(tmp_path, monkeypatch, lanes):
+    """batched(reuse=True) writes every call into the same arrays (valid until the next call);
+    without it each call's outputs are arrays of their own, untouched by the next call. Both
+    give the same values."""
+    monkeypatch.setenv("HOVERFORM_CACHE", str(tmp_path))
+    f = _lane_probe()
+    if lanes and codegen.compiler() is None:
+        pytest.skip("no C compiler")
+    if not lanes:
+        monkeypatch.setattr(codegen.LaneFunction, "make", classmethod(lambda cls, *a, **k: None))
+    kept, new = codegen.batched(f, 5, shared=[1], reuse=True), codegen.batched(f, 5, shared=[1])
+    assert isinstance(kept, codegen.LaneFunction if lanes else codegen.MappedFunction)
+    rng = np.random.default_rng(4)
+    X1, X2, c = rng.normal(size=(5, 3)), rng.normal(size=(5, 3)), np.array([0.5, -1.0])
+    a1, b1 = kept(X1, c), new(X1, c)
+    want1 = [o.copy() for o in b1]
+    a2, b2 = kept(X2, c), new(X2, c)
+    assert all(map(np.shares_memory, a1, a2)) and not any(map(np.shares_memory, b1, b2))
+    for got, w in zip(b1, want1):
+        np.testing.assert_array_equal(got, w)            # the first call's own, after the second
+    for got, w in zip(a2, b2):
+        np.testing.assert_array_equal(got, w)
+
+
 def test_a_library_compiled_in_pieces_is_the_library_compiled_whole(tmp_path, monkeypatch):
     """A long function is compiled as several objects at once (one process each), then linked:
     the same bits as the library compiled in one piece, and no object file left behind."""
