@@ -227,21 +227,29 @@ class SpatialMPC(_MPC):
 
     def warm_function(self) -> ca.Function:
         """SX function of one craft that ``step_data`` runs compiled on all craft at once:
-        (measured state (6,), path coordinates s, d, e (3,), kappa, d_ref, u_r at the nodes (N,)
-        each, speed factor, the nodes' arc lengths (N,), the previous plan's s_0 and plan (NZ, N))
-        -> (NLP parameters (N_XI + 3 N,), warm guess (NZ N,), stalled): the arithmetic of
-        ``step_data``'s NumPy path, the same operations in the same order."""
-        N, H = self.ocp.N, self.mpc.horizon
+        (measured state (6,), path coordinates s, d, e (3,), the look-up's columns (``control``:
+        the nodes' arc lengths, s now, the slot's nodes, the slot now; 2 N + 2) and fractions,
+        kappa, d_ref and u_r at the nodes either side of each column (``References.brackets``),
+        speed factor, the previous plan's s_0 and plan (NZ, N)) -> (NLP parameters
+        (N_XI + 3 N,), warm guess (NZ N,), stalled, d_ref now and u_r at the slot now): the
+        arithmetic of ``step_data``'s NumPy path, the same operations in the same order."""
+        N, H, M = self.ocp.N, self.mpc.horizon, 2 * self.ocp.N + 2
         state, coords, factor, p0 = ca.SX.sym("state", 6), ca.SX.sym("coords", 3), ca.SX.sym("factor"), ca.SX.sym("p0")
-        kap, dref, ur, nodes = (ca.SX.sym(k, N) for k in ("kappa", "d_ref", "u_r", "nodes"))
+        cols, f, kl, kh, dl, dh, ul, uh = (ca.SX.sym(k, M) for k in ("cols", "f", "kl", "kh", "dl", "dh", "ul", "uh"))
         plan = ca.SX.sym("plan", NZ, N)
+
+        def lerp(lo, hi, at):         # References.interpolate's
+            return ca.vertcat(*[lo[j] * (1.0 - f[j]) + hi[j] * f[j] for j in at])
+
+        kap, dref, ur = lerp(kl, kh, range(N)), lerp(dl, dh, range(N + 1)), lerp(ul, uh, range(N + 1, M))
         u0, e, stalled = lifted_surge(state[3], state[4], coords[1], coords[2], kap[0], self.mpc.sdot_min, SX_OPS)
         xi0 = ca.vertcat(u0, state[4], state[5], coords[1], e)
-        tau = ca.fmin(ca.fmax(2.0 * (nodes - p0) / H - 1.0, -1.0), 1.0)      # as _shifted
+        tau = ca.fmin(ca.fmax(2.0 * (cols[:N] - p0) / H - 1.0, -1.0), 1.0)      # as _shifted
         shifted = self.ocp.coll.interpolation_function(NZ)(tau, plan)
         guess = ca.horzcat(ca.vertcat(xi0, shifted[N_XI:, 0]), shifted[:, 1:])
-        return ca.Function("spatial_step_data", [state, coords, kap, dref, ur, factor, nodes, p0, plan],
-                           [ca.vertcat(xi0, kap, dref, ur * factor), ca.vec(guess), stalled])
+        return ca.Function("spatial_step_data", [state, coords, cols, f, kl, kh, dl, dh, ul, uh, factor, p0, plan],
+                           [ca.vertcat(xi0, kap, dref[:N], ur[:N] * factor), ca.vec(guess), stalled,
+                            ca.vertcat(dref[N], ur[N])])
 
     def initial_xi(self, state: np.ndarray, coords: np.ndarray, kappa0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Measured xi = (u, v, r, d, e) (n, 5), u and e as ``lifted_surge`` gives them, and
@@ -252,46 +260,53 @@ class SpatialMPC(_MPC):
                                                    self.mpc.sdot_min)
         return xi, stalled
 
-    def step_data(self, state, coords, kap, dref, ur, factor, s_nodes) -> tuple[np.ndarray, tuple | None, np.ndarray]:
-        """(NLP parameters (n, N_XI + 3 N), the previous plan shifted to the nodes s_nodes with node
-        0 the measurement (states, inputs) or None, stalled (n,)) from the measured state (n, 6),
-        path coordinates (n, 3), kappa, d_ref and u_r at the nodes (n, N) and the speed factors
-        (n,): in one compiled call where the controller has it (``warm``), else in NumPy (which
-        names non-finite nodes)."""
-        if self.warm is not None and np.isfinite(s_nodes).all():
-            p0, plan = self.prev if self.prev is not None else (s_nodes[:, 0], self._no_plan)
-            P, guess, stalled = self.warm(state, coords, kap, dref, ur, factor, s_nodes, p0, plan)
-            return P, (self.unpack(guess) if self.prev is not None else None), stalled[:, 0] != 0.0
+    def step_data(self, state, coords, w, cols, factor) -> tuple[np.ndarray, tuple | None, np.ndarray, np.ndarray]:
+        """(NLP parameters (n, N_XI + 3 N), the previous plan shifted to the nodes with node 0 the
+        measurement (states, inputs) or None, stalled (n,), d_ref now and u_r at the slot now
+        (n, 2)) from the measured state (n, 6), path coordinates (n, 3), the look-up ``w`` of
+        ``control``'s columns ``cols`` (n, 2 N + 2) and the speed factors (n,): in one compiled
+        call where the controller has it (``warm``), else in NumPy (which names non-finite nodes)."""
+        refs, N = self.refs, self.ocp.N
+        if self.warm is not None and np.isfinite(cols).all():
+            p0, plan = self.prev if self.prev is not None else (cols[:, 0], self._no_plan)
+            k, f = w
+            P, guess, stalled, now = self.warm(state, coords, cols, f, *refs.brackets(k, "kappa", "d_ref", "u_r"),
+                                               factor, p0, plan)
+            return P, (self.unpack(guess) if self.prev is not None else None), stalled[:, 0] != 0.0, now.copy()
+        kap, dref = refs.interpolate("kappa", w, slice(0, N)), refs.interpolate("d_ref", w, slice(0, N + 1))
+        ur = refs.interpolate("u_r", w, slice(N + 1, None))
         xi0, stalled = self.initial_xi(state, coords, kap[:, 0])
-        P = self.ocp.params(xi0, kap, dref, ur * factor[:, None]).reshape(len(state), -1)
-        shifted = self._shifted(s_nodes, self.mpc.horizon)
+        P = self.ocp.params(xi0, kap, dref[:, :N], ur[:, :N] * factor[:, None]).reshape(len(state), -1)
+        shifted = self._shifted(cols[:, :N], self.mpc.horizon)
         if shifted is not None:
             shifted[0][:, 0, :] = xi0
-        return P, shifted, stalled
+        return P, shifted, stalled, np.stack([dref[:, N], ur[:, N]], axis=1)
 
     def control(self, t: float, state: np.ndarray, coords: np.ndarray, factor: np.ndarray) -> Plan:
         t_start = time.perf_counter()
-        refs = self.refs
-        s_now, slot = coords[:, :1], refs.slot_s_at(coords[0, 0])[:, None]
-        s_nodes = np.minimum(s_now + self.node_gaps, self.s_max)
-        s_slot = slot + (s_nodes - s_now)      # speeds are read along each slot's own horizon (slot_s_at)
-        N = s_nodes.shape[1]
-        # one look-up, by columns: the nodes and the craft now (kappa, d_ref), its slot's nodes and
-        # the slot now (u_r); the values now are the record's (Plan.reference)
-        w = refs.weights(np.concatenate([s_nodes, s_now, s_slot, slot], axis=1))
-        kap, dref = refs.interpolate("kappa", w, slice(0, N)), refs.interpolate("d_ref", w, slice(0, N + 1))
-        ur = refs.interpolate("u_r", w, slice(N + 1, None))
-        d_exact = dref[:, N] if refs.d_ref is refs.d_exact else refs.interpolate("d_exact", w, slice(N, N + 1))[:, 0]
-        reference = {"s": s_now[:, 0], "d_ref": dref[:, N], "u_r": ur[:, N], "d_exact": d_exact}
-        P, shifted, self.stalled = self.step_data(state, coords, kap, dref[:, :N], ur[:, :N], factor, s_nodes)
+        refs, N = self.refs, self.ocp.N
+        cols, w = self.look_up(coords)
+        P, shifted, self.stalled, now = self.step_data(state, coords, w, cols, factor)
+        d_exact = now[:, 0] if refs.d_ref is refs.d_exact else refs.interpolate("d_exact", w, slice(N, N + 1))[:, 0]
+        reference = {"s": coords[:, 0], "d_ref": now[:, 0], "u_r": now[:, 1], "d_exact": d_exact}
         xi0, uref = P[:, :N_XI], P[:, N_XI + 2 * N:]
         warm = self.mpc.warm_start and shifted
         x0 = self.ocp.pack(*shifted) if warm else self.cold_guess(xi0, uref)
         t_params = time.perf_counter() - t_start
         res = self._solve(P.ravel(), x0, (lambda: self.cold_guess(xi0, uref)) if warm else None)
-        plan = self._finish(res, t_params, s_nodes, shifted, state)
+        plan = self._finish(res, t_params, cols[:, :N], shifted, state)
         plan.stalled, plan.reference = self.stalled.copy(), reference
         return plan
+
+    def look_up(self, coords: np.ndarray) -> tuple[np.ndarray, tuple]:
+        """(columns (n, 2 N + 2), their ``References.weights``): one look-up of the tables for the
+        step, by columns: the nodes' arc lengths and the craft's s now (kappa, d_ref), its slot's
+        nodes and the slot now (u_r: speeds are read along each slot's own horizon, ``slot_s_at``);
+        the values now are the record's (``Plan.reference``). coords: path coordinates (n, 3)."""
+        s_now, slot = coords[:, :1], self.refs.slot_s_at(coords[0, 0])[:, None]
+        s_nodes = np.minimum(s_now + self.node_gaps, self.s_max)
+        cols = np.concatenate([s_nodes, s_now, slot + (s_nodes - s_now), slot], axis=1)
+        return cols, self.refs.weights(cols)
 
     def cold_guess(self, xi0: np.ndarray, uref: np.ndarray) -> np.ndarray:
         """The same fixed guess every step: cruise on the reference (u_ref, on the path)."""

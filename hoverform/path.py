@@ -557,7 +557,7 @@ class Path:
             r2 = rx * rx + ry * ry
             if abs(kappa) * (hi - lo) > math.pi or r2 <= (FOOT_CENTRE * rho) ** 2:
                 return None
-            t = lo + float(np.mod(sign * (np.arctan2(ry, rx) - (phi0 + kappa * lo)), 2.0 * math.pi)) * rho
+            t = lo + (sign * (math.atan2(ry, rx) - (phi0 + kappa * lo))) % (2.0 * math.pi) * rho    # np.mod's, np.arctan2's bits
             gap = abs(math.sqrt(r2) - rho)
         margin = self._foot_margin
         if t - lo < margin or hi - t < margin:

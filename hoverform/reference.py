@@ -28,6 +28,8 @@ zero progress speed, spec 5). Units: m, m/s.
 
 from __future__ import annotations
 
+import bisect
+import functools
 import shutil
 import warnings
 from dataclasses import dataclass, replace
@@ -406,11 +408,22 @@ class References:
         """Table ``name`` linearly interpolated with ``weights`` (:meth:`weights`); ``cols``: only
         those columns of look-ups of shape (n_craft, m)."""
         k, f = weights if cols is None else (weights[0][:, cols], weights[1][:, cols])
-        if name == "kappa":
-            seg, kappas = self._flat("segment"), self.path.segment_curvatures
-            return kappas.take(seg.take(k)) * (1.0 - f) + kappas.take(seg.take(k + 1)) * f
-        table = self._flat(name)
-        return table.take(k) * (1.0 - f) + table.take(k + 1) * f
+        lo, hi = self.brackets(k, name)
+        return lo * (1.0 - f) + hi * f
+
+    def brackets(self, k: np.ndarray, *names: str) -> list[np.ndarray]:
+        """Each table of ``names`` at the nodes k and k + 1 either side of look-ups (``weights``'
+        flat indices k): [lo, hi] per table, ``interpolate``'s operands (lo (1 - f) + hi f);
+        kappa through each node's segment (the curvature of the segment the node starts)."""
+        k1, out = k + 1, []
+        for name in names:
+            if name == "kappa":
+                seg, kappas = self._flat("segment"), self.path.segment_curvatures
+                out += [kappas.take(seg.take(k)), kappas.take(seg.take(k1))]
+            else:
+                table = self._flat(name)
+                out += [table.take(k), table.take(k1)]
+        return out
 
     def _lookup(self, name: str, s: np.ndarray, craft: np.ndarray | None = None) -> np.ndarray:
         """Per-craft table ``name`` linearly interpolated at own arc lengths s (n_craft, ...)."""
@@ -440,11 +453,16 @@ class References:
         position: a member behind its slot while V_c accelerates would
         otherwise be given the slower speed of a point V_c has already passed.
         """
-        sig = self.sigma
+        sig = self._sigma_floats
         x = min(max(float(sigma), sig[0]), sig[-1])
-        i = min(int(np.searchsorted(sig, x, side="right")) - 1, len(sig) - 2)
+        i = min(bisect.bisect_right(sig, x) - 1, len(sig) - 2)      # np.searchsorted(side="right")'s
         f = (x - sig[i]) / (sig[i + 1] - sig[i])
         return self.s_of_sigma[:, i] * (1 - f) + self.s_of_sigma[:, i + 1] * f
+
+    @functools.cached_property
+    def _sigma_floats(self) -> list[float]:
+        """``sigma`` as floats, for the look-up of one sigma without NumPy's cost per call."""
+        return self.sigma.tolist()
 
     def slot_speed(self, sigma: float) -> np.ndarray:
         """Reference speed (m/s) of every craft's slot when V_c is at sigma (n_craft,).

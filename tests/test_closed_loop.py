@@ -188,12 +188,12 @@ def test_an_iteration_limit_is_unconverged_not_a_failure():
 
 
 def test_the_compiled_step_data_is_the_numpy_one():
-    """The NLP parameters, the stalled flags and the warm guess made in one compiled call on all
-    craft (``SpatialMPC.warm``) are those of the NumPy path: the parameters and flags bit for
-    bit (the same operations), the guess (the previous plan interpolated, node 0 measured) to
-    rounding (interpolation_matrix's products are BLAS's). The craft cover a stall (u lifted), a
-    heading error past the clip and a node held beyond the plan's end; a non-finite node is
-    named, not shifted."""
+    """The tables' values, the NLP parameters and the stalled flags made in one compiled call on
+    all craft (``SpatialMPC.warm``) are those of the NumPy path bit for bit (the same operations),
+    the warm guess (the previous plan interpolated, node 0 measured) to rounding
+    (interpolation_matrix's products are BLAS's). The craft cover a stall (u lifted), a heading
+    error past the clip and nodes held beyond the plan's end; a non-finite node is named, not
+    shifted."""
     from hoverform.errors import ArgumentError
     from hoverform.loop import ClosedLoop
     from hoverform.plant import Plant
@@ -204,28 +204,28 @@ def test_the_compiled_step_data_is_the_numpy_one():
     ClosedLoop(su, Plant(cfg.plant.vehicle(cfg.vehicle), initial_state(su), cfg.plant.substeps, 0.0, 0)).run()
     mpc = su.controller
     assert mpc.warm is not None and mpc.prev is not None
-    n, N, H = mpc.n_craft, mpc.ocp.N, cfg.mpc.horizon
+    n = mpc.n_craft
     rng = np.random.default_rng(3)
     state = np.c_[rng.normal(size=(n, 3)), rng.uniform(0.1, 0.3, n), rng.normal(0, 0.05, (n, 2))]
     state[1, 3] = 0.001                                           # stalled: lifted to 2 sdot_min
     coords = np.c_[mpc.prev[0] + 0.07, rng.normal(0, 0.02, n), rng.normal(0, 0.3, n)]
     coords[2, 2] = 1.5                                            # past the clip
-    kap, dref, ur = rng.normal(0, 1, (n, N)), rng.normal(0, 0.1, (n, N)), rng.uniform(0.1, 0.3, (n, N))
+    coords[3, 0] += 2 * cfg.mpc.horizon                           # beyond the plan: held at its end
     factor = rng.uniform(0.5, 1.5, n)
-    nodes = coords[:, :1] + (mpc.ocp.coll.tau + 1.0) * H / 2.0
-    nodes[3, -1] = mpc.prev[0][3] + 2 * H                         # beyond the plan: held at its end
-    P, (xs, Us), stalled = mpc.step_data(state, coords, kap, dref, ur, factor, nodes)
+    cols, w = mpc.look_up(coords)
+    P, (xs, Us), stalled, now = mpc.step_data(state, coords, w, cols, factor)
     fast, mpc.warm = mpc.warm, None
-    P0, (xs0, Us0), stalled0 = mpc.step_data(state, coords, kap, dref, ur, factor, nodes)
-    assert np.array_equal(P, P0) and np.array_equal(stalled, stalled0)
+    P0, (xs0, Us0), stalled0, now0 = mpc.step_data(state, coords, w, cols, factor)
+    assert np.array_equal(P, P0) and np.array_equal(stalled, stalled0) and np.array_equal(now, now0)
     assert stalled[1] and not stalled[0] and P[2, 4] == 1.2
+    assert np.array_equal(now[:, 0], mpc.refs.d_ref_at(coords[:, :1])[:, 0])
     np.testing.assert_allclose(xs, xs0, rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(Us, Us0, rtol=1e-13, atol=1e-13)
     assert np.array_equal(xs[:, 0], P[:, :5])                    # node 0 is the measurement
     mpc.warm = fast
-    nodes[1, 2] = np.nan
+    cols[1, 2] = np.nan
     with pytest.raises(ArgumentError, match="tau_new"):
-        mpc.step_data(state, coords, kap, dref, ur, factor, nodes)
+        mpc.step_data(state, coords, w, cols, factor)
 
 
 @pytest.mark.parametrize("kw", [dict(reference=ReferenceConfig(offset="approximated"), mpc=MpcConfig(nodes="lg")),

@@ -46,6 +46,19 @@ def test_tables_at_one_look_up_gives_each_tables_own_values(refs):
     np.testing.assert_array_equal(sub, refs.u_r_at(s)[[2, 0]])
 
 
+def test_slots_are_the_craft_samples_interpolated_in_sigma(refs):
+    """slot_s_at(sigma): each craft's own arc length at V_c's sample sigma exactly, the straight
+    line between two samples in between (to rounding), held past the samples' ends."""
+    sig, S = refs.sigma, refs.s_of_sigma
+    for i in (0, 1, len(sig) // 2, len(sig) - 2, len(sig) - 1):
+        assert np.array_equal(refs.slot_s_at(sig[i]), S[:, i])
+    i = len(sig) // 3
+    mid = 0.25 * sig[i] + 0.75 * sig[i + 1]
+    np.testing.assert_allclose(refs.slot_s_at(mid), 0.25 * S[:, i] + 0.75 * S[:, i + 1], rtol=0, atol=1e-12)
+    assert np.array_equal(refs.slot_s_at(sig[0] - 5.0), S[:, 0])
+    assert np.array_equal(refs.slot_s_at(sig[-1] + 5.0), S[:, -1])
+
+
 def test_member_offsets_on_straights_and_arcs(refs):
     """On the middle straight each member sits at its lateral offset b; on an arc
     a member at (a, b) is at R - sqrt((R - b)^2 + a^2) (left turn, rigid sweep)."""
