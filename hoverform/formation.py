@@ -179,9 +179,12 @@ class Formation:
 def rotate(offsets: np.ndarray, psi) -> np.ndarray:
     """Rot(psi) r: body-frame offsets (..., 2) (x ahead, y left, m) in the inertial frame
     for headings psi (rad), broadcast against offsets[..., 0]; the one copy of the rotation."""
-    c, s = np.cos(psi), np.sin(psi)
+    c, s = (math.cos(psi), math.sin(psi)) if isinstance(psi, float) else (np.cos(psi), np.sin(psi))   # the same bits
     a, b = offsets[..., 0], offsets[..., 1]
-    return np.stack([c * a - s * b, s * a + c * b], axis=-1)
+    x, y = c * a - s * b, s * a + c * b
+    out = np.empty(x.shape + (2,))       # np.stack(axis=-1)'s, without its cost
+    out[..., 0], out[..., 1] = x, y
+    return out
 
 
 def slots(p_c: np.ndarray, psi_c, offsets: np.ndarray) -> np.ndarray:

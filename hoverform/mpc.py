@@ -144,7 +144,8 @@ class _MPC:
                 xs, Us = None, None
                 mode, inputs = BRAKING, braking(state, self.vp)
         inputs = self._clip(inputs, finite=ok)
-        hxy = (functools.partial(self.horizon_xy, node_pos, xs.copy()) if xs is not None    # made when drawn, later
+        # made when drawn, later: of the solved plan (never written) or a copy of the fallback (of step_data's buffer)
+        hxy = (functools.partial(self.horizon_xy, node_pos, xs if ok else xs.copy()) if xs is not None
                else functools.partial(np.repeat, state[:, None, :2].copy(), self.ocp.N, 1))
         t2 = time.perf_counter()
         return Plan(inputs=inputs, horizon=hxy, ok=ok, mode=mode, iterations=res.iterations,

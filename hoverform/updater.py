@@ -29,6 +29,7 @@ large error can ask for a negative speed; ``factor_min = 0`` is just that floor)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,7 +84,7 @@ def along_track(pos: np.ndarray, offsets: np.ndarray, psi_c: float) -> np.ndarra
 
 def behind(gaps: np.ndarray, psi_c: float) -> np.ndarray:
     """``along_track`` from the slot gaps slot_k - p_k (``formation.slot_gaps``, (n, 2), m)."""
-    return gaps @ np.array([np.cos(psi_c), np.sin(psi_c)])
+    return gaps @ np.array([math.cos(psi_c), math.sin(psi_c)])      # np.cos's, np.sin's bits
 
 
 def ekc(pos: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -100,13 +101,13 @@ def safety_error(verr: np.ndarray) -> float:
 def update(E: np.ndarray, Em: float, cfg: UpdaterConfig, g: Gains) -> tuple[str, np.ndarray]:
     """(mode, speed factors u_rf / u_r per craft) from shaping errors E (n + 1,), E[0] = 0,
     and the safety error E_m (m, :func:`safety_error`)."""
-    ones = np.ones_like(E, dtype=float)
     if not cfg.enabled:
-        return TRACK, ones
+        return TRACK, np.ones_like(E, dtype=float)
     if Em >= cfg.t1:
-        return OFF, np.zeros_like(ones)
-    hi = np.inf if cfg.factor_max is None else cfg.factor_max
-    shape = np.minimum(np.maximum(1.0 + g.K2 * E, cfg.factor_min), hi)      # np.clip, without its wrapper
+        return OFF, np.zeros_like(E, dtype=float)
+    shape = np.maximum(1.0 + g.K2 * E, cfg.factor_min)          # np.clip, without its wrapper
+    if cfg.factor_max is not None:
+        shape = np.minimum(shape, cfg.factor_max)
     if Em >= cfg.t2:
-        return SLOW, (1.0 - g.K1 * cfg.t2) * (shape if cfg.slow_shape else ones)
+        return SLOW, (1.0 - g.K1 * cfg.t2) * (shape if cfg.slow_shape else np.ones_like(E, dtype=float))
     return TRACK, shape
