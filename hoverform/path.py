@@ -472,15 +472,17 @@ class Path:
         g = (s_guess if isinstance(s_guess, np.ndarray) and s_guess.shape == (n,) and s_guess.dtype == float
              else np.broadcast_to(np.asarray(s_guess, dtype=float), (n,)))
         w = float(window)
-        if not np.isfinite(g).all():
+        few = 0 < n <= FEW      # point by point in floats: NumPy's cost per call, not arithmetic, dominates there
+        guess = g.tolist() if few else g
+        if not (all(map(math.isfinite, guess)) if few else np.isfinite(g).all()):
             raise ValueError(f"s_guess={s_guess!r} must be finite")
         if not (math.isfinite(w) and w > 0.0):
             raise ValueError(f"window={window!r} must be finite and > 0 (m)")
-        if 0 < n <= FEW:    # point by point in floats: NumPy's cost per call, not arithmetic, dominates there
-            found = [self._foot_point(x, y, c - w, c + w) for (x, y), c in zip(p.tolist(), g.tolist())]
+        if few:
+            found = [self._foot_point(x, y, c - w, c + w) for (x, y), c in zip(p.tolist(), guess)]
             rest = np.array([k for k, f in enumerate(found) if f is None], int)
-            s, d, status, psi = zip(*(f or (0.0, 0.0, NOT_UNIQUE, 0.0) for f in found))
-            feet = Projection(np.array(s), np.array(d), np.array(status), np.array(psi))
+            cols = np.array([f or (0.0, 0.0, NOT_UNIQUE, 0.0) for f in found]).T       # s, d, status, psi
+            feet = Projection(cols[0], cols[1], cols[2].astype(int), cols[3])
         else:
             feet = self._feet(np.ascontiguousarray(p.T), g - w, g + w)
             rest = np.flatnonzero(feet.status != OK)     # not a foot point: searched
