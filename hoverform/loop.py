@@ -208,7 +208,8 @@ class ClosedLoop:
         events = self.fire_events(m)
         m.e_psi = wrap_angle(m.state[:, 2] - m.psi_r)
         psi_c = float(m.psi_r[0])       # V_c's (m.s_c = m.s[0])
-        coords = np.stack([m.s, m.d, m.e_psi], axis=1)
+        coords = np.empty((len(m.s), 3))          # np.stack([s, d, e_psi], axis=1), without its cost
+        coords[:, 0], coords[:, 1], coords[:, 2] = m.s, m.d, m.e_psi
         err = self.errors(m, psi_c)
         mode, factor = self.update(err)
         mode, plan, inputs = self.control(m, coords, mode, factor, err, events)

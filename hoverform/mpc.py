@@ -21,6 +21,7 @@ counted apart from the failures.
 from __future__ import annotations
 
 import functools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -138,18 +139,18 @@ class _MPC:
         else:
             self.failures += 1
             if fallback is not None and self.failures <= self.max_failures:
-                xs, Us = fallback
+                xs, Us = self.unpack(fallback)
                 mode, inputs = FALLBACK, Us[:, 0, :].copy()
             else:
                 xs, Us = None, None
                 mode, inputs = BRAKING, braking(state, self.vp)
         inputs = self._clip(inputs, finite=ok)
-        # made when drawn, later: of the solved plan (never written) or a copy of the fallback (of step_data's buffer)
+        # made when drawn, later: of the solved plan (never written) or a copy of the fallback (of a kept buffer)
         hxy = (functools.partial(self.horizon_xy, node_pos, xs if ok else xs.copy()) if xs is not None
                else functools.partial(np.repeat, state[:, None, :2].copy(), self.ocp.N, 1))
         t2 = time.perf_counter()
         return Plan(inputs=inputs, horizon=hxy, ok=ok, mode=mode, iterations=res.iterations,
-                    solve_time=res.solve_time, objective=res.f if np.isfinite(res.f) else float("nan"),
+                    solve_time=res.solve_time, objective=res.f if math.isfinite(res.f) else float("nan"),
                     status=res.status, result=result, rescued=res.rescued,
                     timing={"t_params": t_params, "t_solve": res.solve_time, "t_extract": t2 - t1})
 
@@ -261,10 +262,10 @@ class SpatialMPC(_MPC):
                                                    self.mpc.sdot_min)
         return xi, stalled
 
-    def step_data(self, state, coords, w, cols, factor) -> tuple[np.ndarray, tuple | None, np.ndarray, np.ndarray]:
-        """(NLP parameters (n, N_XI + 3 N), the previous plan shifted to the nodes with node 0 the
-        measurement (states, inputs) or None, stalled (n,), d_ref now and u_r at the slot now
-        (n, 2)) from the measured state (n, 6), path coordinates (n, 3), the look-up ``w`` of
+    def step_data(self, state, coords, w, cols, factor) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
+        """(NLP parameters (n, N_XI + 3 N), the warm guess: the previous plan shifted to the nodes
+        with node 0 the measurement (n, N NZ, packed) or None, stalled (n,), d_ref now and u_r at
+        the slot now (n, 2)) from the measured state (n, 6), path coordinates (n, 3), the look-up ``w`` of
         ``control``'s columns ``cols`` (n, 2 N + 2) and the speed factors (n,): in one compiled
         call where the controller has it (``warm``), else in NumPy (which names non-finite nodes)."""
         refs, N = self.refs, self.ocp.N
@@ -273,7 +274,7 @@ class SpatialMPC(_MPC):
             k, f = w
             P, guess, stalled, now = self.warm(state, coords, cols, f, *refs.brackets(k, "kappa", "d_ref", "u_r"),
                                                factor, p0, plan)
-            return P, (self.unpack(guess) if self.prev is not None else None), stalled[:, 0] != 0.0, now.copy()
+            return P, (guess if self.prev is not None else None), stalled[:, 0] != 0.0, now.copy()
         kap, dref = refs.interpolate("kappa", w, slice(0, N)), refs.interpolate("d_ref", w, slice(0, N + 1))
         ur = refs.interpolate("u_r", w, slice(N + 1, None))
         xi0, stalled = self.initial_xi(state, coords, kap[:, 0])
@@ -281,21 +282,22 @@ class SpatialMPC(_MPC):
         shifted = self._shifted(cols[:, :N], self.mpc.horizon)
         if shifted is not None:
             shifted[0][:, 0, :] = xi0
-        return P, shifted, stalled, np.stack([dref[:, N], ur[:, N]], axis=1)
+        guess = self.ocp.pack(*shifted).reshape(len(state), -1) if shifted is not None else None
+        return P, guess, stalled, np.stack([dref[:, N], ur[:, N]], axis=1)
 
     def control(self, t: float, state: np.ndarray, coords: np.ndarray, factor: np.ndarray) -> Plan:
         t_start = time.perf_counter()
         refs, N = self.refs, self.ocp.N
         cols, w = self.look_up(coords)
-        P, shifted, self.stalled, now = self.step_data(state, coords, w, cols, factor)
+        P, guess, self.stalled, now = self.step_data(state, coords, w, cols, factor)
         d_exact = now[:, 0] if refs.d_ref is refs.d_exact else refs.interpolate("d_exact", w, slice(N, N + 1))[:, 0]
         reference = {"s": coords[:, 0], "d_ref": now[:, 0], "u_r": now[:, 1], "d_exact": d_exact}
-        xi0, uref = P[:, :N_XI], P[:, N_XI + 2 * N:]
-        warm = self.mpc.warm_start and shifted
-        x0 = self.ocp.pack(*shifted) if warm else self.cold_guess(xi0, uref)
+        warm = self.mpc.warm_start and guess is not None
+        cold = lambda: self.cold_guess(P[:, :N_XI], P[:, N_XI + 2 * N:])      # noqa: E731 (xi0, uref)
+        x0 = guess.ravel() if warm else cold()
         t_params = time.perf_counter() - t_start
-        res = self._solve(P.ravel(), x0, (lambda: self.cold_guess(xi0, uref)) if warm else None)
-        plan = self._finish(res, t_params, cols[:, :N], shifted, state)
+        res = self._solve(P.ravel(), x0, cold if warm else None)
+        plan = self._finish(res, t_params, cols[:, :N], guess, state)
         plan.stalled, plan.reference = self.stalled.copy(), reference
         return plan
 
@@ -367,8 +369,9 @@ class TemporalMPC(_MPC):
         shifted = self._shifted(tn, T, self.warm)
         if shifted is not None:
             shifted[0][:, 0, :] = x0
-        warm = self.mpc.warm_start and shifted
-        guess = self.ocp.pack(*shifted) if warm else self.cold_guess(x0, u)
+        shifted = self.ocp.pack(*shifted) if shifted is not None else None
+        warm = self.mpc.warm_start and shifted is not None
+        guess = shifted if warm else self.cold_guess(x0, u)
         t_params = time.perf_counter() - t_start
         res = self._solve(p, guess, (lambda: self.cold_guess(x0, u)) if warm else None)
         plan = self._finish(res, t_params, tn, shifted, state)

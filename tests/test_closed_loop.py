@@ -213,9 +213,10 @@ def test_the_compiled_step_data_is_the_numpy_one():
     coords[3, 0] += 2 * cfg.mpc.horizon                           # beyond the plan: held at its end
     factor = rng.uniform(0.5, 1.5, n)
     cols, w = mpc.look_up(coords)
-    P, (xs, Us), stalled, now = mpc.step_data(state, coords, w, cols, factor)
+    P, guess, stalled, now = mpc.step_data(state, coords, w, cols, factor)
     fast, mpc.warm = mpc.warm, None
-    P0, (xs0, Us0), stalled0, now0 = mpc.step_data(state, coords, w, cols, factor)
+    P0, guess0, stalled0, now0 = mpc.step_data(state, coords, w, cols, factor)
+    (xs, Us), (xs0, Us0) = mpc.unpack(guess.copy()), mpc.unpack(guess0)
     assert np.array_equal(P, P0) and np.array_equal(stalled, stalled0) and np.array_equal(now, now0)
     assert stalled[1] and not stalled[0] and P[2, 4] == 1.2
     assert np.array_equal(now[:, 0], mpc.refs.d_ref_at(coords[:, :1])[:, 0])

@@ -9,6 +9,7 @@ before any run), and a key it does not declare is a ConfigError.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from abc import ABC, abstractmethod
@@ -88,8 +89,9 @@ class SolveResult:
     limit: bool = False
     rescued: bool = False     # set by the controller: a failed solve solved again (cold start, or full NLP for an RTI)
 
-    @property
+    @functools.cached_property
     def finite(self) -> bool:
+        """x and f are finite (found once: a result's point is not written after the solve)."""
         return bool(np.isfinite(self.x).all() and math.isfinite(self.f))
 
 
