@@ -192,10 +192,19 @@ def slots(p_c: np.ndarray, psi_c, offsets: np.ndarray) -> np.ndarray:
     return p_c + rotate(offsets, psi_c)
 
 
+FEW = 16    # craft whose slot gaps are computed in floats: NumPy's cost per call dominates there
+
+
 def slot_gaps(pos: np.ndarray, psi_c, offsets: np.ndarray) -> np.ndarray:
     """slot_k - p_k (m, inertial, (n, 2)) of craft at pos (n, 2), V_c first (pos[0], heading psi_c):
-    how far each craft is from its slot."""
-    return slots(pos[0], psi_c, offsets) - pos
+    how far each craft is from its slot. For a few craft in floats, the same operations."""
+    if len(pos) > FEW:
+        return slots(pos[0], psi_c, offsets) - pos
+    c, s = math.cos(psi_c), math.sin(psi_c)
+    p = pos.tolist()
+    xc, yc = p[0]
+    return np.array([((xc + (c * a - s * b)) - x, (yc + (s * a + c * b)) - y)    # slots' rotate, then - pos
+                     for (a, b), (x, y) in zip(offsets.tolist(), p)])
 
 
 # ---- generators -----------------------------------------------------------------------------

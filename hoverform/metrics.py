@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from .formation import slot_gaps
+from .formation import FEW, slot_gaps
 
 BOUND = 0.05  # m, the thesis's formation bound
 KDTREE_ABOVE = 64   # craft: above this, the least separation comes from a k-d tree
@@ -23,6 +23,8 @@ def vector_error(pos: np.ndarray, psi_c: float, offsets: np.ndarray) -> np.ndarr
 
 def gap_length(gaps: np.ndarray) -> np.ndarray:
     """The vector errors |slot_k - p_k| (m) from ``formation.slot_gaps`` (n, 2) (as np.linalg.norm)."""
+    if len(gaps) <= FEW:        # in floats, the same operations
+        return np.array([math.sqrt(gx * gx + gy * gy) for gx, gy in gaps.tolist()])
     gx, gy = gaps[:, 0], gaps[:, 1]
     return np.sqrt(gx * gx + gy * gy)
 

@@ -306,3 +306,23 @@ def test_generator_bad_input():
         F.triangle(-0.6)
     with pytest.raises(ArgumentError, match="size"):
         F.wedge(0, 1.0)
+
+
+@pytest.mark.parametrize("n", [1, 4, 16, 17])
+def test_slot_gaps_and_their_lengths_in_floats_are_numpys(n, monkeypatch):
+    """A few craft's slot gaps and vector errors, computed in floats, are NumPy's bit for bit
+    (the same operations); 17 craft take NumPy's path both times."""
+    from hoverform import formation, metrics
+
+    rng = np.random.default_rng(n)
+    for _ in range(50):
+        pos, offsets = rng.normal(0, 3, (n, 2)), rng.normal(0, 1, (n, 2))
+        psi = float(rng.uniform(-7, 7))
+        probe = rng.normal(0, 1, (n, 2))
+        gaps, lengths = formation.slot_gaps(pos, psi, offsets), metrics.gap_length(probe)
+        monkeypatch.setattr(formation, "FEW", 0)
+        monkeypatch.setattr(metrics, "FEW", 0)
+        assert np.array_equal(gaps, formation.slot_gaps(pos, psi, offsets))
+        assert np.array_equal(lengths, metrics.gap_length(probe))
+        assert np.array_equal(gaps, formation.slots(pos[0], psi, offsets) - pos)
+        monkeypatch.undo()
