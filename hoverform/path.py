@@ -480,9 +480,11 @@ class Path:
             raise ValueError(f"window={window!r} must be finite and > 0 (m)")
         if few:
             found = [self._foot_point(x, y, c - w, c + w) for (x, y), c in zip(p.tolist(), guess)]
-            rest = np.array([k for k, f in enumerate(found) if f is None], int)
             cols = np.array([f or (0.0, 0.0, NOT_UNIQUE, 0.0) for f in found]).T       # s, d, status, psi
             feet = Projection(cols[0], cols[1], cols[2].astype(int), cols[3])
+            if None not in found:
+                return feet
+            rest = np.array([k for k, f in enumerate(found) if f is None])
         else:
             feet = self._feet(np.ascontiguousarray(p.T), g - w, g + w)
             rest = np.flatnonzero(feet.status != OK)     # not a foot point: searched

@@ -9,7 +9,6 @@ before any run), and a key it does not declare is a ConfigError.
 
 from __future__ import annotations
 
-import functools
 import math
 import time
 from abc import ABC, abstractmethod
@@ -88,11 +87,11 @@ class SolveResult:
     solve_time: float
     limit: bool = False
     rescued: bool = False     # set by the controller: a failed solve solved again (cold start, or full NLP for an RTI)
+    finite: bool | None = None    # x and f are finite; None: found from them here (a solver that knows gives it)
 
-    @functools.cached_property
-    def finite(self) -> bool:
-        """x and f are finite (found once: a result's point is not written after the solve)."""
-        return bool(np.isfinite(self.x).all() and math.isfinite(self.f))
+    def __post_init__(self):
+        if self.finite is None:
+            self.finite = bool(np.isfinite(self.x).all() and math.isfinite(self.f))
 
 
 def check_mapping(name: str, value) -> dict:

@@ -253,7 +253,9 @@ class Daqp(QpBackend):
         return self._gate(*self.step(q, J, bl, bu))
 
     def _gate(self, dz, viol) -> tuple[np.ndarray, np.ndarray]:
-        return dz, np.isfinite(viol) & (viol <= self.tol) & np.isfinite(dz).all(axis=1)
+        """(dz, solved): the largest violation within tol (NaN and +inf fail ``<=``; -inf, nothing
+        bounded, passes), and dz finite (a NaN in dz may not reach viol: C's fmax drops it)."""
+        return dz, (viol <= self.tol) & np.isfinite(dz).all(axis=1)
 
     def solve(self, q, J, bl, bu, first=None):
         if self.step is not None:       # infinite bounds are fine there; DAQP's are clipped

@@ -26,6 +26,7 @@ Options: :class:`RtiOptions` (the back end ``qp`` and the back ends' own keys).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -181,7 +182,8 @@ class RealTimeIteration(Solver):
         ok = bool(res.ok and np.isfinite(X).all())
         self.started = self.started or ok
         return SolveResult(x=X.ravel(), f=cost if ok else float("nan"), success=ok, status=res.status,
-                           iterations=iters, solve_time=time.perf_counter() - t0, limit=bool(limit or res.limit))
+                           iterations=iters, solve_time=time.perf_counter() - t0, limit=bool(limit or res.limit),
+                           finite=ok and math.isfinite(cost))
 
 
 class RtiConic(RealTimeIteration):
