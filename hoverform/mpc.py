@@ -237,19 +237,20 @@ class SpatialMPC(_MPC):
         arithmetic of ``step_data``'s NumPy path, the same operations in the same order."""
         N, H, M = self.ocp.N, self.mpc.horizon, 2 * self.ocp.N + 2
         state, coords, factor, p0 = ca.SX.sym("state", 6), ca.SX.sym("coords", 3), ca.SX.sym("factor"), ca.SX.sym("p0")
-        cols, f, kl, kh, dl, dh, ul, uh = (ca.SX.sym(k, M) for k in ("cols", "f", "kl", "kh", "dl", "dh", "ul", "uh"))
+        cols, f = ca.SX.sym("cols", M), ca.SX.sym("f", M)
+        kb, db, ub = (ca.SX.sym(k, 2, M) for k in ("kappa", "d_ref", "u_r"))    # (lo; hi) per column
         plan = ca.SX.sym("plan", NZ, N)
 
-        def lerp(lo, hi, at):         # References.interpolate's
-            return ca.vertcat(*[lo[j] * (1.0 - f[j]) + hi[j] * f[j] for j in at])
+        def lerp(b, at):         # References.interpolate's
+            return ca.vertcat(*[b[0, j] * (1.0 - f[j]) + b[1, j] * f[j] for j in at])
 
-        kap, dref, ur = lerp(kl, kh, range(N)), lerp(dl, dh, range(N + 1)), lerp(ul, uh, range(N + 1, M))
+        kap, dref, ur = lerp(kb, range(N)), lerp(db, range(N + 1)), lerp(ub, range(N + 1, M))
         u0, e, stalled = lifted_surge(state[3], state[4], coords[1], coords[2], kap[0], self.mpc.sdot_min, SX_OPS)
         xi0 = ca.vertcat(u0, state[4], state[5], coords[1], e)
         tau = ca.fmin(ca.fmax(2.0 * (cols[:N] - p0) / H - 1.0, -1.0), 1.0)      # as _shifted
         shifted = self.ocp.coll.interpolation_function(NZ)(tau, plan)
         guess = ca.horzcat(ca.vertcat(xi0, shifted[N_XI:, 0]), shifted[:, 1:])
-        return ca.Function("spatial_step_data", [state, coords, cols, f, kl, kh, dl, dh, ul, uh, factor, p0, plan],
+        return ca.Function("spatial_step_data", [state, coords, cols, f, kb, db, ub, factor, p0, plan],
                            [ca.vertcat(xi0, kap, dref[:N], ur[:N] * factor), ca.vec(guess), stalled,
                             ca.vertcat(dref[N], ur[N])])
 

@@ -59,6 +59,9 @@ DISK_BYTES = 2 * 1024 ** 3
 """Reference tables kept on disk at most (bytes); the least recently used go first."""
 
 
+_NEXT = np.array([0, 1])     # a node and the next
+
+
 def _read_only(*arrays: np.ndarray) -> None:
     """Tables may be shared by several runs (``build``): nothing writes to them."""
     for a in arrays:
@@ -408,21 +411,21 @@ class References:
         """Table ``name`` linearly interpolated with ``weights`` (:meth:`weights`); ``cols``: only
         those columns of look-ups of shape (n_craft, m)."""
         k, f = weights if cols is None else (weights[0][:, cols], weights[1][:, cols])
-        lo, hi = self.brackets(k, name)
-        return lo * (1.0 - f) + hi * f
+        b = self.brackets(k, name)[0]
+        return b[..., 0] * (1.0 - f) + b[..., 1] * f
 
     def brackets(self, k: np.ndarray, *names: str) -> list[np.ndarray]:
         """Each table of ``names`` at the nodes k and k + 1 either side of look-ups (``weights``'
-        flat indices k): [lo, hi] per table, ``interpolate``'s operands (lo (1 - f) + hi f);
-        kappa through each node's segment (the curvature of the segment the node starts)."""
-        k1, out = k + 1, []
+        flat indices k), as an array (*k.shape, 2) of (lo, hi): ``interpolate``'s operands,
+        lo (1 - f) + hi f; kappa through each node's segment (the curvature of the segment the
+        node starts)."""
+        at = k[..., None] + _NEXT        # (k, k + 1)
+        out = []
         for name in names:
             if name == "kappa":
-                seg, kappas = self._flat("segment"), self.path.segment_curvatures
-                out += [kappas.take(seg.take(k)), kappas.take(seg.take(k1))]
+                out.append(self.path.segment_curvatures.take(self._flat("segment").take(at)))
             else:
-                table = self._flat(name)
-                out += [table.take(k), table.take(k1)]
+                out.append(self._flat(name).take(at))
         return out
 
     def _lookup(self, name: str, s: np.ndarray, craft: np.ndarray | None = None) -> np.ndarray:
