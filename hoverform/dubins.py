@@ -50,9 +50,15 @@ class Segment:
             raise ArgumentError("curvature", k, f"does not fit kind {self.kind!r}")
 
 
+FEW = 16    # angles wrapped in floats (NumPy's cost per call dominates there)
+
+
 def wrap_angle(a):
-    """Angle(s) in rad wrapped to (-pi, pi]."""
-    return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), TWO_PI)
+    """Angle(s) in rad wrapped to (-pi, pi]; a few (a 1-D array of up to FEW) in floats, np.mod's bits."""
+    x = np.asarray(a, dtype=float)
+    if x.ndim == 1 and len(x) <= FEW:
+        return np.array([math.pi - (math.pi - v) % TWO_PI for v in x.tolist()])
+    return math.pi - np.mod(math.pi - x, TWO_PI)
 
 
 def _sinc(u):

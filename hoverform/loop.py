@@ -102,7 +102,7 @@ class ClosedLoop:
         """The plant's state and its measurement, projected on the path (DomainExit off it)."""
         state, meas = self.plant.state, self.plant.measure()
         pr = self.su.path.project(meas[:, :2], self.s_guess, self.window)
-        if not pr.ok.all():
+        if pr.status.any():             # a status other than OK (0)
             k = int(np.argmax(~pr.ok))
             raise DomainExit(k, STATUS_REASON[int(pr.status[k])], state[k, :2])
         self.s_guess = pr.s

@@ -448,7 +448,8 @@ class Path:
         """
         p = np.asarray(xy, dtype=float)
         single = p.ndim == 1
-        p = np.atleast_2d(p)
+        if p.ndim < 2:
+            p = p.reshape(1, -1)      # np.atleast_2d's
         if p.ndim != 2 or p.shape[1] != 2:
             raise ValueError(f"xy of shape {np.shape(xy)}: expected (n, 2) or (2,)")
         if not np.isfinite(p).all():

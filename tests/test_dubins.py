@@ -271,3 +271,21 @@ def test_segment_checks_its_curvature_sign():
     with pytest.raises(ArgumentError):
         Segment("S", -1.0, 0.0)
     assert isinstance(shortest_path((0, 0, 0), (1, 0, 0), 1.0), DubinsPath)
+
+
+@pytest.mark.parametrize("n", [1, 4, 16, 17])
+def test_a_few_angles_wrapped_in_floats_are_numpys(n, monkeypatch):
+    """wrap_angle of up to FEW angles, in floats, gives np.mod's bits, at +-pi, its multiples,
+    -0.0 and NaN too; 17 angles take NumPy's path both times."""
+    import hoverform.dubins as D
+
+    rng = np.random.default_rng(n)
+    edge = np.array([math.pi, -math.pi, 3 * math.pi, -0.0, 0.0, np.nan, 2 * math.pi, 1e-300])
+    for _ in range(30):
+        a = np.where(rng.random(n) < 0.3, rng.choice(edge, n), rng.normal(0, 10, n))
+        few = wrap_angle(a)
+        monkeypatch.setattr(D, "FEW", 0)
+        whole = wrap_angle(a)
+        monkeypatch.undo()
+        assert np.array_equal(few, whole, equal_nan=True)
+        assert np.array_equal(np.signbit(few), np.signbit(whole))
