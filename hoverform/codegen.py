@@ -396,16 +396,19 @@ class LaneFunction:
         return None if lib is None else cls(fn, n, lib, lanes, shared, reuse)
 
     def __call__(self, *inputs) -> list[np.ndarray]:
-        last, keep = self._last, []
+        last, arg, sizes, keep = self._last, self._arg, self._sizes, []
         for i, x in enumerate(inputs):
             if x is last[i]:
                 continue
             a = np.ascontiguousarray(x, dtype=float)
-            if a.size != self._sizes[i]:
-                raise ValueError(f"input {i} of {self.fn.name()} needs {self._sizes[i]} values, got {a.size}")
-            self._arg[i] = _address(a)
-            last[i] = x if a is x else None
-            keep.append(a)          # alive until the call is done
+            if a.size != sizes[i]:
+                raise ValueError(f"input {i} of {self.fn.name()} needs {sizes[i]} values, got {a.size}")
+            arg[i] = _address(a)
+            if a is x:
+                last[i] = x
+            else:
+                last[i] = None
+                keep.append(a)      # a copy: alive until the call is done (the caller holds x)
         out = self._kept or self._outputs()
         if self._f(self._arg, self._res, self.n):     # n >= lanes by make(): only malloc can fail
             raise RuntimeError(f"{self.fn.name()} failed (no memory for its work array)")
