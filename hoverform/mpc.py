@@ -271,10 +271,10 @@ class SpatialMPC(_MPC):
         call where the controller has it (``warm``), else in NumPy (which names non-finite nodes)."""
         refs, N = self.refs, self.ocp.N
         if self.warm is not None and np.isfinite(cols).all():
-            p0, plan = self.prev if self.prev is not None else (cols[:, 0], self._no_plan)
+            p0, before = self.prev if self.prev is not None else (cols[:, 0], self._no_plan)
             k, f = w
             P, guess, stalled, now = self.warm(state, coords, cols, f, *refs.brackets(k, "kappa", "d_ref", "u_r"),
-                                               factor, p0, plan)
+                                               factor, p0, before)
             return P, (guess if self.prev is not None else None), stalled[:, 0] != 0.0, now.copy()
         kap, dref = refs.interpolate("kappa", w, slice(0, N)), refs.interpolate("d_ref", w, slice(0, N + 1))
         ur = refs.interpolate("u_r", w, slice(N + 1, None))
