@@ -356,10 +356,9 @@ class References:
         i = np.minimum(((x - lo) / self.grid).astype(int), self.M - 2)
         x0, x1 = lo + self.grid * i, lo + self.grid * (i + 1)      # the uniform nodes either side
         cell = first_cell + i
-        below = self._flat("breaks_below")
-        before = below.take(cell)
+        before = self._flat("breaks_below").take(cell)
         k, f = first_node + i + before, (x - x0) / (x1 - x0)
-        odd = (below.take(cell + 1) != before) | (x < x0) | (x > x1)
+        odd = self._broken.take(cell) | (x < x0) | (x > x1)
         if odd.any():
             at = np.flatnonzero(odd)
             k[at], f[at] = self._searched(x[at], rows[at], i[at], x0[at], x1[at])
@@ -399,6 +398,13 @@ class References:
         uniform = self.grid * np.arange(self.M)
         for k, lo in enumerate(self.s_lo):
             self.breaks_below[k] = np.searchsorted(self.breaks[k], lo + uniform, side="left")
+
+    @functools.cached_property
+    def _broken(self) -> np.ndarray:
+        """Per flat cell of ``breaks_below``: whether the craft has a break inside it (the count
+        at its upper node differs; a row's last entry, never a cell a look-up is in, is False)."""
+        below = self._flat("breaks_below")
+        return np.append(below[1:] != below[:-1], False)
 
     def _flat(self, name: str) -> np.ndarray:
         """Table ``name`` as one flat array (a view; kept)."""
