@@ -82,6 +82,12 @@ SX_OPS = (ca.fmin, ca.fmax, ca.sin, ca.cos)
 E_CLIP = 1.2        # rad: the measured heading error the spatial model is given at most
 
 
+def looked_up(N: int) -> tuple[slice, slice, slice]:
+    """The columns of ``SpatialMPC.look_up`` (the N nodes, s now, the slot's N nodes, the slot
+    now) that kappa, d_ref and u_r are read at: the nodes; the nodes and now; the slot's."""
+    return slice(0, N), slice(0, N + 1), slice(N + 1, 2 * N + 2)
+
+
 def lifted_surge(u, v, d, e, kappa0, sdot_min: float, ops=NUMPY_OPS):
     """(u_0, e_0, stalled): the node-0 surge speed u (m/s) and heading error e (rad) of a craft
     measured at (u, v, d, e) on a path of curvature kappa0 (1/m). e is clipped to +-E_CLIP; a
@@ -229,28 +235,28 @@ class SpatialMPC(_MPC):
 
     def warm_function(self) -> ca.Function:
         """SX function of one craft that ``step_data`` runs compiled on all craft at once:
-        (measured state (6,), path coordinates s, d, e (3,), the look-up's columns (``control``:
-        the nodes' arc lengths, s now, the slot's nodes, the slot now; 2 N + 2) and fractions,
-        kappa, d_ref and u_r at the nodes either side of each column (``References.brackets``),
-        speed factor, the previous plan's s_0 and plan (NZ, N)) -> (NLP parameters
-        (N_XI + 3 N,), warm guess (NZ N,), stalled, d_ref now and u_r at the slot now): the
-        arithmetic of ``step_data``'s NumPy path, the same operations in the same order."""
+        (measured state (6,), path coordinates s, d, e (3,), the look-up's columns (``look_up``,
+        2 N + 2) and their fractions, speed factor, the previous plan's s_0 and plan (NZ, N), and
+        kappa, d_ref and u_r at the nodes either side of the columns each is read at (``looked_up``;
+        ``References.brackets``: lo, then hi)) -> (NLP parameters (N_XI + 3 N,), warm guess
+        (NZ N,), stalled, d_ref now and u_r at the slot now): the arithmetic of ``step_data``'s
+        NumPy path, the same operations in the same order."""
         N, H, M = self.ocp.N, self.mpc.horizon, 2 * self.ocp.N + 2
         state, coords, factor, p0 = ca.SX.sym("state", 6), ca.SX.sym("coords", 3), ca.SX.sym("factor"), ca.SX.sym("p0")
         cols, f = ca.SX.sym("cols", M), ca.SX.sym("f", M)
-        kb, db, ub = (ca.SX.sym(k, 2, M) for k in ("kappa", "d_ref", "u_r"))    # (lo; hi) per column
+        kb, db, ub = (ca.SX.sym(k, len(range(M)[at]), 2) for k, at in zip(("kappa", "d_ref", "u_r"), looked_up(N)))
         plan = ca.SX.sym("plan", NZ, N)
 
-        def lerp(b, at):         # References.interpolate's
-            return ca.vertcat(*[b[0, j] * (1.0 - f[j]) + b[1, j] * f[j] for j in at])
+        def lerp(b, at):         # References.interpolate's: b's columns lo, hi at the columns ``at``
+            return ca.vertcat(*[b[i, 0] * (1.0 - f[j]) + b[i, 1] * f[j] for i, j in enumerate(range(M)[at])])
 
-        kap, dref, ur = lerp(kb, range(N)), lerp(db, range(N + 1)), lerp(ub, range(N + 1, M))
+        kap, dref, ur = (lerp(b, at) for b, at in zip((kb, db, ub), looked_up(N)))
         u0, e, stalled = lifted_surge(state[3], state[4], coords[1], coords[2], kap[0], self.mpc.sdot_min, SX_OPS)
         xi0 = ca.vertcat(u0, state[4], state[5], coords[1], e)
         tau = ca.fmin(ca.fmax(2.0 * (cols[:N] - p0) / H - 1.0, -1.0), 1.0)      # as _shifted
         shifted = self.ocp.coll.interpolation_function(NZ)(tau, plan)
         guess = ca.horzcat(ca.vertcat(xi0, shifted[N_XI:, 0]), shifted[:, 1:])
-        return ca.Function("spatial_step_data", [state, coords, cols, f, kb, db, ub, factor, p0, plan],
+        return ca.Function("spatial_step_data", [state, coords, cols, f, factor, p0, plan, kb, db, ub],
                            [ca.vertcat(xi0, kap, dref[:N], ur[:N] * factor), ca.vec(guess), stalled,
                             ca.vertcat(dref[N], ur[N])])
 
@@ -273,11 +279,10 @@ class SpatialMPC(_MPC):
         if self.warm is not None and np.isfinite(cols).all():
             p0, before = self.prev if self.prev is not None else (cols[:, 0], self._no_plan)
             k, f = w
-            P, guess, stalled, now = self.warm(state, coords, cols, f, *refs.brackets(k, "kappa", "d_ref", "u_r"),
-                                               factor, p0, before)
+            P, guess, stalled, now = self.warm(state, coords, cols, f, factor, p0, before,
+                                               *refs.brackets(k, "kappa", "d_ref", "u_r", cols=looked_up(N)))
             return P, (guess if self.prev is not None else None), stalled[:, 0] != 0.0, now.copy()
-        kap, dref = refs.interpolate("kappa", w, slice(0, N)), refs.interpolate("d_ref", w, slice(0, N + 1))
-        ur = refs.interpolate("u_r", w, slice(N + 1, None))
+        kap, dref, ur = (refs.interpolate(name, w, at) for name, at in zip(("kappa", "d_ref", "u_r"), looked_up(N)))
         xi0, stalled = self.initial_xi(state, coords, kap[:, 0])
         P = self.ocp.params(xi0, kap, dref[:, :N], ur[:, :N] * factor[:, None]).reshape(len(state), -1)
         shifted = self._shifted(cols[:, :N], self.mpc.horizon)

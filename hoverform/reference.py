@@ -59,9 +59,6 @@ DISK_BYTES = 2 * 1024 ** 3
 """Reference tables kept on disk at most (bytes); the least recently used go first."""
 
 
-_NEXT = np.array([0, 1])     # a node and the next
-
-
 def _read_only(*arrays: np.ndarray) -> None:
     """Tables may be shared by several runs (``build``): nothing writes to them."""
     for a in arrays:
@@ -417,21 +414,26 @@ class References:
         """Table ``name`` linearly interpolated with ``weights`` (:meth:`weights`); ``cols``: only
         those columns of look-ups of shape (n_craft, m)."""
         k, f = weights if cols is None else (weights[0][:, cols], weights[1][:, cols])
-        b = self.brackets(k, name)[0]
-        return b[..., 0] * (1.0 - f) + b[..., 1] * f
+        if name == "kappa":
+            seg, kappas = self._flat("segment"), self.path.segment_curvatures
+            return kappas.take(seg.take(k)) * (1.0 - f) + kappas.take(seg.take(k + 1)) * f
+        table = self._flat(name)
+        return table.take(k) * (1.0 - f) + table.take(k + 1) * f
 
-    def brackets(self, k: np.ndarray, *names: str) -> list[np.ndarray]:
+    def brackets(self, k: np.ndarray, *names: str, cols: tuple | None = None) -> list[np.ndarray]:
         """Each table of ``names`` at the nodes k and k + 1 either side of look-ups (``weights``'
-        flat indices k), as an array (*k.shape, 2) of (lo, hi): ``interpolate``'s operands,
-        lo (1 - f) + hi f; kappa through each node's segment (the curvature of the segment the
-        node starts)."""
-        at = k[..., None] + _NEXT        # (k, k + 1)
+        flat indices k, (n, m)): ``interpolate``'s operands (lo (1 - f) + hi f), per table an
+        array (n, 2, m_j) of (lo; hi) at its columns ``cols[j]`` (slices; None: all); kappa
+        through each node's segment (the curvature of the segment the node starts)."""
+        n, m = k.shape
+        at = np.concatenate((k, k + 1), axis=1).reshape(n, 2, m)        # (k; k + 1), m-long rows
         out = []
-        for name in names:
+        for j, name in enumerate(names):
+            a = at if cols is None else at[:, :, cols[j]]
             if name == "kappa":
-                out.append(self.path.segment_curvatures.take(self._flat("segment").take(at)))
+                out.append(self.path.segment_curvatures.take(self._flat("segment").take(a)))
             else:
-                out.append(self._flat(name).take(at))
+                out.append(self._flat(name).take(a))
         return out
 
     def _lookup(self, name: str, s: np.ndarray, craft: np.ndarray | None = None) -> np.ndarray:
