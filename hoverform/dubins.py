@@ -50,7 +50,9 @@ class Segment:
             raise ArgumentError("curvature", k, f"does not fit kind {self.kind!r}")
 
 
-FEW = 16    # angles wrapped in floats (NumPy's cost per call dominates there)
+FEW = 16
+"""Values up to which the geometry (a windowed projection's points, slot rotations, wrapped
+angles) is computed point by point in floats: NumPy's cost per call, not arithmetic, dominates."""
 
 
 def wrap_angle(a):

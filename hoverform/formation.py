@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .checks import check_choice, check_int, check_real
+from .dubins import FEW
 from .errors import ArgumentError
 
 KINDS = ("triangle", "line", "wedge", "grid", "column")
@@ -178,8 +179,14 @@ class Formation:
 
 def rotate(offsets: np.ndarray, psi) -> np.ndarray:
     """Rot(psi) r: body-frame offsets (..., 2) (x ahead, y left, m) in the inertial frame
-    for headings psi (rad), broadcast against offsets[..., 0]; the one copy of the rotation."""
-    c, s = (math.cos(psi), math.sin(psi)) if isinstance(psi, float) else (np.cos(psi), np.sin(psi))   # the same bits
+    for headings psi (rad), broadcast against offsets[..., 0]; the one copy of the rotation.
+    A few offsets (n, 2) at one heading in floats, the same operations."""
+    if isinstance(psi, float):
+        c, s = math.cos(psi), math.sin(psi)           # np.cos's, np.sin's bits
+        if offsets.ndim == 2 and 0 < len(offsets) <= FEW:
+            return np.array([(c * a - s * b, s * a + c * b) for a, b in offsets.tolist()])
+    else:
+        c, s = np.cos(psi), np.sin(psi)
     a, b = offsets[..., 0], offsets[..., 1]
     x, y = c * a - s * b, s * a + c * b
     out = np.empty(x.shape + (2,))       # np.stack(axis=-1)'s, without its cost
@@ -192,19 +199,10 @@ def slots(p_c: np.ndarray, psi_c, offsets: np.ndarray) -> np.ndarray:
     return p_c + rotate(offsets, psi_c)
 
 
-FEW = 16    # craft whose slot gaps are computed in floats: NumPy's cost per call dominates there
-
-
 def slot_gaps(pos: np.ndarray, psi_c, offsets: np.ndarray) -> np.ndarray:
     """slot_k - p_k (m, inertial, (n, 2)) of craft at pos (n, 2), V_c first (pos[0], heading psi_c):
-    how far each craft is from its slot. For a few craft in floats, the same operations."""
-    if len(pos) > FEW:
-        return slots(pos[0], psi_c, offsets) - pos
-    c, s = math.cos(psi_c), math.sin(psi_c)
-    p = pos.tolist()
-    xc, yc = p[0]
-    return np.array([((xc + (c * a - s * b)) - x, (yc + (s * a + c * b)) - y)    # slots' rotate, then - pos
-                     for (a, b), (x, y) in zip(offsets.tolist(), p)])
+    how far each craft is from its slot."""
+    return slots(pos[0], psi_c, offsets) - pos
 
 
 # ---- generators -----------------------------------------------------------------------------

@@ -10,7 +10,8 @@ import math
 import numpy as np
 import pandas as pd
 
-from .formation import FEW, slot_gaps
+from .dubins import FEW
+from .formation import slot_gaps
 
 BOUND = 0.05  # m, the thesis's formation bound
 KDTREE_ABOVE = 64   # craft: above this, the least separation comes from a k-d tree

@@ -375,12 +375,12 @@ class TemporalMPC(_MPC):
         shifted = self._shifted(tn, T, self.warm)
         if shifted is not None:
             shifted[0][:, 0, :] = x0
-        shifted = self.ocp.pack(*shifted) if shifted is not None else None
-        warm = self.mpc.warm_start and shifted is not None
-        guess = shifted if warm else self.cold_guess(x0, u)
+        fallback = self.ocp.pack(*shifted) if shifted is not None else None      # the warm guess, packed
+        warm = self.mpc.warm_start and fallback is not None
+        guess = fallback if warm else self.cold_guess(x0, u)
         t_params = time.perf_counter() - t_start
         res = self._solve(p, guess, (lambda: self.cold_guess(x0, u)) if warm else None)
-        plan = self._finish(res, t_params, tn, shifted, state)
+        plan = self._finish(res, t_params, tn, fallback, state)
         plan.stalled = self.stalled.copy()
         return plan
 

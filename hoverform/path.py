@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dubins import DubinsPath, Segment, advance, advance1
+from .dubins import FEW, DubinsPath, Segment, advance, advance1
 from .checks import check_pose, check_real
 from .errors import ArgumentError, PathDomainError
 
@@ -31,8 +31,6 @@ TOL = 1e-9
 """Relative tolerance of the projection (times max(1, path length), in m)."""
 TIE_PROBES = 9
 """Points probed between two equally near candidates to tell one minimum from two."""
-FEW = 16
-"""Points up to which a windowed search runs point by point in floats (``Path._search_few``)."""
 FOOT_MARGIN = 1e-6
 """m (plus 10 tol): how far inside its window a foot point must lie to be the windowed answer
 without a search (``Path._feet``)."""

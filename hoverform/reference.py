@@ -420,16 +420,16 @@ class References:
         table = self._flat(name)
         return table.take(k) * (1.0 - f) + table.take(k + 1) * f
 
-    def brackets(self, k: np.ndarray, *names: str, cols: tuple | None = None) -> list[np.ndarray]:
+    def brackets(self, k: np.ndarray, *names: str, cols: tuple) -> list[np.ndarray]:
         """Each table of ``names`` at the nodes k and k + 1 either side of look-ups (``weights``'
         flat indices k, (n, m)): ``interpolate``'s operands (lo (1 - f) + hi f), per table an
-        array (n, 2, m_j) of (lo; hi) at its columns ``cols[j]`` (slices; None: all); kappa
+        array (n, 2, m_j) of (lo; hi) at its columns ``cols[j]`` (slices); kappa
         through each node's segment (the curvature of the segment the node starts)."""
         n, m = k.shape
         at = np.concatenate((k, k + 1), axis=1).reshape(n, 2, m)        # (k; k + 1), m-long rows
         out = []
         for j, name in enumerate(names):
-            a = at if cols is None else at[:, :, cols[j]]
+            a = at[:, :, cols[j]]
             if name == "kappa":
                 out.append(self.path.segment_curvatures.take(self._flat("segment").take(a)))
             else:
