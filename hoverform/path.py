@@ -36,6 +36,9 @@ FOOT_MARGIN = 1e-6
 without a search (``Path._feet``)."""
 FOOT_CENTRE = 0.01
 """Points nearer an arc's centre than this fraction of its radius are searched (``Path._feet``)."""
+NEAREST_BLOCK = 16
+"""Consecutive points of a whole-path search whose nearest segment is found at once where it can be
+(``Path._nearest_segments``)."""
 
 OK, BEFORE_START, AFTER_END, NOT_UNIQUE = 0, 1, 2, 3
 STATUS_REASON = {BEFORE_START: "before_start", AFTER_END: "after_end", NOT_UNIQUE: "not_unique"}
@@ -308,16 +311,23 @@ class Path:
         n = len(p)
         if not (np.all(lo_s <= 0.0) and np.all(hi_s >= self.length)):
             s, dist, status = self._choose(p, *self._candidates(xy, lo_s, hi_s))
-        else:
-            seg_dist = self._segment_distances(xy)
-            s = self._whole_feet(xy, seg_dist)
-            rest = np.flatnonzero(np.isnan(s))      # not one segment's foot: the candidates
-            dist, status = np.zeros(n), np.full(n, OK)          # the feet's distances: finite (not used)
-            if rest.size == n:
-                s, dist, status = self._choose(p, *self._candidates_whole(xy, seg_dist))
-            elif rest.size:
-                s[rest], dist[rest], status[rest] = self._choose(
-                    p[rest], *self._candidates_whole(xy[:, rest], seg_dist[:, rest]))
+            return self._coords(p, xy, s, dist, status)
+        s, d, psi = self._whole_feet(xy, *self._nearest_segments(xy))
+        rest = np.flatnonzero(np.isnan(s))      # not one segment's foot: the candidates
+        if rest.size == n:
+            s, dist, status = self._choose(p, *self._candidates_whole(xy, self._segment_distances(xy)))
+            return self._coords(p, xy, s, dist, status)
+        status = np.full(n, OK)                 # a foot lies inside its segment: neither end's status
+        if rest.size:
+            q = np.ascontiguousarray(xy[:, rest])
+            s_r, dist, status[rest] = self._choose(p[rest], *self._candidates_whole(q, self._segment_distances(q)))
+            found = self._coords(p[rest], q, s_r, dist, status[rest])
+            s[rest], d[rest], status[rest], psi[rest] = found.s, found.d, found.status, found.psi
+        return Projection(s, d, status, psi)
+
+    def _coords(self, p, xy, s, dist, status) -> Projection:
+        """The projection of points p (n, 2) (xy: their x and y rows) at their chosen arc lengths s:
+        d and psi from the pose at s; BEFORE_START and AFTER_END where they lie beyond an end."""
         x, y, psi = self.pose(s)
         ex, ey = xy[0] - x, xy[1] - y
         cos, sin = np.cos(psi), np.sin(psi)
@@ -343,23 +353,55 @@ class Path:
                 status[check[rises]] = NOT_UNIQUE
         return s, dist, status
 
-    def _whole_feet(self, xy, seg_dist) -> np.ndarray:
-        """The whole-path search's s of points xy (2, n) nearest to one segment only (every other
-        one more than 2 tol farther: ``_candidates_whole`` keeps none of them) at its foot there,
-        FOOT_MARGIN (+ 10 tol) inside the segment, on a straight or an arc of at most a half turn,
-        the point not within FOOT_CENTRE radii of the arc's centre; NaN elsewhere. There the
-        segment's ends are the only other candidates, and the foot is chosen over them as in
-        ``_feet``. The same arithmetic as the candidates': the same s, bit for bit."""
-        n = xy.shape[1]
-        best, nearest = seg_dist[0].copy(), np.zeros(n, np.intp)     # np.argmin over axis 0, row by row:
-        for i in range(1, len(seg_dist)):                              # a strided reduction is 5x slower
+    def _nearest(self, seg_dist) -> tuple[np.ndarray, np.ndarray]:
+        """(index of the nearest segment, whether every other one is more than 2 tol farther) of
+        points from their distances to every segment (``_segment_distances``, (segments, n))."""
+        best, nearest = seg_dist[0].copy(), np.zeros(seg_dist.shape[1], np.intp)   # np.argmin over axis 0,
+        for i in range(1, len(seg_dist)):                              # row by row: a strided reduction is 5x slower
             nearest[seg_dist[i] < best] = i
             np.minimum(best, seg_dist[i], out=best)
-        one = (seg_dist <= best + 2.0 * self.tol).sum(axis=0) == 1
-        s = np.full(n, np.nan)
+        return nearest, (seg_dist <= best + 2.0 * self.tol).sum(axis=0) == 1
+
+    def _nearest_segments(self, xy) -> tuple[np.ndarray, np.ndarray]:
+        """``_nearest`` of points xy (2, n), the same arrays, with the distances to every segment
+        computed at only the first point of each NEAREST_BLOCK consecutive points where that
+        suffices: a distance to a segment moves by at most as far as the point does, so if all the
+        block's points lie within r of its first, and the first's nearest segment is nearer than
+        every other by more than 2 r + 4 tol, that segment is nearest, and alone, at all of them
+        (the points of a swept reference, in order: most blocks). The other blocks: every distance."""
+        n, m = xy.shape[1], NEAREST_BLOCK
+        if len(self._kappa) == 1:
+            return np.zeros(n, np.intp), np.ones(n, bool)
+        if n < 4 * m:
+            return self._nearest(self._segment_distances(xy))
+        first = np.ascontiguousarray(xy[:, ::m])                     # (2, blocks)
+        blocks = first.shape[1]
+        pad = np.repeat(first[:, -1:], blocks * m - n, axis=1)       # the last block filled with its first point
+        block = np.concatenate((xy, pad), axis=1).reshape(2, blocks, m)
+        dx, dy = block[0] - first[0][:, None], block[1] - first[1][:, None]
+        r = np.sqrt((dx * dx + dy * dy).max(axis=1))
+        dist = self._segment_distances(first)
+        two = np.partition(dist, 1, axis=0)
+        sure = two[1] - two[0] > 2.0 * r + 4.0 * self.tol
+        nearest, one = np.repeat(np.argmin(dist, axis=0), m)[:n], np.repeat(sure, m)[:n]
+        at = np.flatnonzero(~one)
+        if at.size:
+            nearest[at], one[at] = self._nearest(self._segment_distances(np.ascontiguousarray(xy[:, at])))
+        return nearest, one
+
+    def _whole_feet(self, xy, nearest, one) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The whole-path search's (s, d, psi) of points xy (2, n) nearest to one segment only
+        (``one``: every other one more than 2 tol farther, so ``_candidates_whole`` keeps none of
+        them; ``nearest``: that segment) at its foot there, FOOT_MARGIN (+ 10 tol) inside the
+        segment, on a straight or an arc of at most a half turn, the point not within FOOT_CENTRE
+        radii of the arc's centre; NaN elsewhere. There the segment's ends are the only other
+        candidates, and the foot is chosen over them as in ``_feet``. The same arithmetic as the
+        candidates' and the pose's: the same s, d and psi, bit for bit."""
+        n = xy.shape[1]
+        s, d, psi = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
         margin = self._foot_margin
         for i in range(len(self._kappa)):
-            s0, length, kappa, x0, y0, _, cos0, sin0, cx, cy, phi0, sign, rho = self._foot_rows[i]
+            s0, length, kappa, x0, y0, psi0, cos0, sin0, cx, cy, phi0, sign, rho = self._foot_rows[i]
             if abs(kappa) * length > math.pi:
                 continue
             at = np.flatnonzero(one & (nearest == i))
@@ -373,8 +415,12 @@ class Path:
                 rx, ry = px - cx, py - cy
                 t = np.mod(sign * (np.arctan2(ry, rx) - phi0), 2.0 * math.pi) * rho    # from 0: lo + turn rho
                 foot = (t >= margin) & (t <= length - margin) & (rx * rx + ry * ry > (FOOT_CENTRE * rho) ** 2)
-            s[at[foot]] = np.minimum(self.switch_points[i] + t[foot], self.length)
-        return s
+            at, px, py = at[foot], px[foot], py[foot]
+            s_i = np.minimum(self.switch_points[i] + t[foot], self.length)   # inside segment i: ``pose``'s
+            x, y, psi_i = advance(x0, y0, psi0, kappa, s_i - s0)
+            ex, ey = px - x, py - y
+            s[at], d[at], psi[at] = s_i, -ex * np.sin(psi_i) + ey * np.cos(psi_i), psi_i
+        return s, d, psi
 
     def _search_few(self, p, lo_s, hi_s) -> Projection:
         """``_search`` on windows for a few points (tracking a small formation), one point at a time

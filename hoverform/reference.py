@@ -140,11 +140,12 @@ class References:
         valid = np.empty((n_craft, len(sigma)), bool)
 
         def project(band):    # the references of craft BAND band .. BAND (band + 1) - 1 on the path, in one call
-            crafts = range(BAND * band, min(n_craft, BAND * (band + 1)))
-            pr = path.project(np.concatenate([pos + rotate(offsets[k], psi) for k in crafts]))
-            for k, at in zip(crafts, range(0, len(pr.s), len(sigma))):
-                self.s_of_sigma[k], d_of_sigma[k] = pr.s[at:at + len(sigma)], pr.d[at:at + len(sigma)]
-                valid[k] = pr.status[at:at + len(sigma)] == OK
+            crafts = slice(BAND * band, min(n_craft, BAND * (band + 1)))
+            ref = pos + rotate(offsets[crafts, None, :], psi)       # (craft, sigma, 2): V_c's heading's cos, sin once
+            pr = path.project(ref.reshape(-1, 2))
+            shape = (-1, len(sigma))
+            self.s_of_sigma[crafts], d_of_sigma[crafts] = pr.s.reshape(shape), pr.d.reshape(shape)
+            valid[crafts] = (pr.status == OK).reshape(shape)
 
         threads.each(project, -(-n_craft // BAND))
         start = int(np.searchsorted(sigma, profile.s_start - 1e-12))

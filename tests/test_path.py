@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from hoverform.dubins import Segment, shortest_path, wrap_angle
 from hoverform.errors import ArgumentError, PathDomainError
+from hoverform import path as path_module
 from hoverform.path import AFTER_END, BEFORE_START, NOT_UNIQUE, OK, Path, Projection
 
 PI = math.pi
@@ -406,9 +407,10 @@ def test_whole_path_search_equals_the_search_over_every_candidate(path, monkeypa
                for x0, y0, h, k in zip(path._x0, path._y0, path._psi0, path.segment_curvatures) if k]
     pts[40:60] = np.array(centres)[rng.integers(0, len(centres), 20)] + rng.normal(0.0, 1e-12, (20, 2))
     with_feet = path.project(pts)
-    feet = path._whole_feet(np.ascontiguousarray(pts.T), path._segment_distances(np.ascontiguousarray(pts.T)))
+    xy = np.ascontiguousarray(pts.T)
+    feet = path._whole_feet(xy, *path._nearest(path._segment_distances(xy)))[0]
     assert 0.1 < np.isfinite(feet).mean() < 0.99 and not np.isfinite(feet[40:60]).any()   # arcs past a half turn: none
-    monkeypatch.setattr(Path, "_whole_feet", lambda self, xy, dist: np.full(xy.shape[1], np.nan))
+    monkeypatch.setattr(Path, "_whole_feet", lambda self, xy, nearest, one: (np.full(xy.shape[1], np.nan),) * 3)
     pruned = path.project(pts)
     monkeypatch.setattr(Path, "_candidates_whole",
                         lambda self, xy, dist: self._candidates(xy, np.zeros(xy.shape[1]), np.full(xy.shape[1], self.length)))
@@ -417,6 +419,32 @@ def test_whole_path_search_equals_the_search_over_every_candidate(path, monkeypa
         assert np.array_equal(got.s, every.s) and np.array_equal(got.d, every.d, equal_nan=True)
         assert np.array_equal(got.status, every.status) and np.array_equal(got.psi, every.psi, equal_nan=True)
     assert {OK, NOT_UNIQUE} <= set(pruned.status.tolist())
+
+
+@pytest.mark.parametrize("path", [THESIS, u_turn(), _loop_path()], ids=["thesis", "u_turn", "loops"])
+def test_nearest_segments_by_blocks_are_those_of_every_distance(path, monkeypatch):
+    sigma = np.linspace(0.0, path.length, 3001)          # swept references, in order, as the tables project them
+    heading = path.heading(sigma)
+    swept = [path.position(sigma) + b * np.c_[-np.sin(heading), np.cos(heading)] for b in (-2.0, -0.4, 0.0, 0.7, 2.5)]
+    ties = path.to_world(np.repeat(path.switch_points[1:-1], 3), np.tile([-0.5, 0.3, 1.1], len(path.segments) - 1))
+    pts = np.concatenate(swept + [_points_around(path, 500, 47), ties])     # and points in no order, and ties
+    xy = np.ascontiguousarray(pts.T)
+    every = path._nearest(path._segment_distances(xy))
+    columns = []
+    inner = Path._segment_distances
+
+    def counted(self, q):
+        columns.append(q.shape[1])
+        return inner(self, q)
+
+    monkeypatch.setattr(Path, "_segment_distances", counted)
+    nearest, one = path._nearest_segments(xy)
+    assert np.array_equal(nearest, every[0]) and np.array_equal(one, every[1])
+    blocks = -(-len(pts) // path_module.NEAREST_BLOCK)
+    assert columns[0] == blocks and 0 < sum(columns[1:]) < len(pts) / 2   # most blocks decided at their first point
+    assert every[1].any() and not every[1].all()                             # ties too
+    few = xy[:, :20]                                   # too few points for blocks: every distance
+    assert all(np.array_equal(a, b) for a, b in zip(path._nearest_segments(few), path._nearest(inner(path, few))))
 
 
 # --- a few points on windows are searched point by point, the same bit for bit ------
