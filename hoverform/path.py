@@ -509,6 +509,54 @@ class Path:
             return Projection(result.s[0], result.d[0], result.status[0], result.psi[0])
         return result
 
+    def project_swept(self, xy, sigma, offsets) -> Projection:
+        """``project`` of points swept rigidly along the path: xy (m, n, 2), inertial, the points
+        f(sigma) + Rot(psi_r(sigma)) r of each offset r of ``offsets`` (m, 2; m ahead and left) at
+        the arc lengths ``sigma`` (n,); arrays (m, n).
+
+        Where a point's nearest segment (``_nearest_segments``) is the one its sigma lies on, and
+        its foot lies inside it as ``_whole_feet`` asks, the foot is in closed form: on a straight
+        s = sigma + a and d = b; on an arc of curvature kappa, with u = |kappa| a and v = 1 - kappa b,
+        s = sigma + atan2(u, v) / |kappa| and d = (1 - hypot(u, v)) / kappa, the same all along
+        the arc. Elsewhere (near switch points, mostly) the whole-path search. The same values as
+        ``project`` to rounding, not bit for bit: no trigonometry per point."""
+        m, n = len(offsets), len(sigma)
+        flat = np.ascontiguousarray(np.reshape(xy, (-1, 2)).T)          # x and y rows
+        nearest, one = self._nearest_segments(flat)
+        seg = np.searchsorted(self.switch_points[1:-1], sigma, side="right")    # sigma's segment
+        shift, d_form, formed = self._swept_feet(np.asarray(offsets, float))   # (m, segments) each
+        s0, length = self.switch_points[seg], self._lengths[seg]
+        s = sigma + shift[:, seg]
+        t = s - s0
+        margin = self._foot_margin
+        closed = (one.reshape(m, n) & (nearest.reshape(m, n) == seg) & formed[:, seg]
+                  & (t >= margin) & (t <= length - margin))
+        d = d_form[:, seg] + np.zeros((m, 1))
+        psi = self._psi0[seg] + self._kappa[seg] * t
+        status = np.full((m, n), OK)
+        open_ = ~closed
+        rest = np.flatnonzero(open_)        # in C order, as flat's columns and boolean indexing
+        if rest.size:
+            found = self._search(flat[:, rest].T, np.zeros(rest.size), np.full(rest.size, self.length))
+            for mine, theirs in zip((s, d, status, psi), (found.s, found.d, found.status, found.psi)):
+                mine[open_] = theirs
+        return Projection(s, d, status, psi)
+
+    def _swept_feet(self, offsets):
+        """(arc-length shift, d, closed form holds) of each offset (m, 2) on each segment, (m, segments):
+        ``project_swept``'s feet; on arcs of at most a half turn, the point not within FOOT_CENTRE
+        radii of the centre nor beyond it (1 - kappa b > 0)."""
+        a, b = offsets[:, :1], offsets[:, 1:]
+        kappa = self._kappa[None, :]
+        arc = kappa != 0.0
+        k_abs = np.where(arc, np.abs(kappa), 1.0)
+        u, v = k_abs * a, 1.0 - kappa * b
+        r = np.hypot(u, v)
+        shift = np.where(arc, np.arctan2(u, v) / k_abs, a)
+        d = np.where(arc, (1.0 - r) / np.where(arc, kappa, 1.0), b)
+        formed = ~arc | ((v > 0.0) & (r > FOOT_CENTRE) & (np.abs(kappa) * self._lengths <= math.pi))
+        return shift, d, formed
+
     def _windowed(self, p, s_guess, window) -> Projection:
         """Search [s_guess - window, s_guess + window]: by the foot point where that is the answer
         (``_feet``), else by the search; points whose searched answer is on a window edge inside

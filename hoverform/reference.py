@@ -142,10 +142,8 @@ class References:
         def project(band):    # the references of craft BAND band .. BAND (band + 1) - 1 on the path, in one call
             crafts = slice(BAND * band, min(n_craft, BAND * (band + 1)))
             ref = pos + rotate(offsets[crafts, None, :], psi)       # (craft, sigma, 2): V_c's heading's cos, sin once
-            pr = path.project(ref.reshape(-1, 2))
-            shape = (-1, len(sigma))
-            self.s_of_sigma[crafts], d_of_sigma[crafts] = pr.s.reshape(shape), pr.d.reshape(shape)
-            valid[crafts] = (pr.status == OK).reshape(shape)
+            pr = path.project_swept(ref, sigma, offsets[crafts])
+            self.s_of_sigma[crafts], d_of_sigma[crafts], valid[crafts] = pr.s, pr.d, pr.status == OK
 
         threads.each(project, -(-n_craft // BAND))
         start = int(np.searchsorted(sigma, profile.s_start - 1e-12))

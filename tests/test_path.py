@@ -447,6 +447,35 @@ def test_nearest_segments_by_blocks_are_those_of_every_distance(path, monkeypatc
     assert all(np.array_equal(a, b) for a, b in zip(path._nearest_segments(few), path._nearest(inner(path, few))))
 
 
+@pytest.mark.parametrize("path", [THESIS, u_turn(), _loop_path()], ids=["thesis", "u_turn", "loops"])
+def test_swept_points_in_closed_form_are_the_projection(path, monkeypatch):
+    """``project_swept`` against ``project`` of the same points: the closed form where it holds,
+    the search elsewhere (near switch points, arcs past a half turn, offsets beyond a centre)."""
+    from hoverform.formation import rotate
+    sigma = np.linspace(0.0, path.length, 2001)
+    offsets = np.array([[0.0, 0.0], [0.35, 0.0], [-0.4, 0.3], [1.2, -0.8], [-2.0, 1.9], [0.1, 2.5], [0.0, -3.0]])
+    xy = path.position(sigma) + rotate(offsets[:, None, :], path.heading(sigma))
+    searched = []
+    inner = Path._search
+
+    def counted(self, p, lo, hi):
+        searched.append(len(p))
+        return inner(self, p, lo, hi)
+
+    monkeypatch.setattr(Path, "_search", counted)
+    swept = path.project_swept(xy, sigma, offsets)
+    monkeypatch.setattr(Path, "_search", inner)
+    every = path.project(xy.reshape(-1, 2))
+    assert np.array_equal(swept.status.ravel(), every.status)
+    ok = every.status == OK
+    for name in ("s", "d", "psi"):
+        got, want = getattr(swept, name).ravel(), getattr(every, name)
+        assert np.allclose(got[ok], want[ok], rtol=0.0, atol=1e-12), name
+    n = xy.size // 2
+    assert 0 < sum(searched) < (n / 2 if path is THESIS else n)     # in closed form: most of the thesis path's
+    assert {OK} < set(every.status.tolist())             # and points with no unique foot (searched)
+
+
 # --- a few points on windows are searched point by point, the same bit for bit ------
 
 @pytest.mark.parametrize("path", [THESIS, u_turn(), _loop_path()], ids=["thesis", "u_turn", "loops"])
