@@ -31,6 +31,7 @@ from __future__ import annotations
 import bisect
 import functools
 import shutil
+import threading
 import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path as FilePath
@@ -546,6 +547,7 @@ def kink_dips(path: Path, formation: Formation, cfg: ReferenceConfig, drag_per_m
 
 
 _LAST: list = []     # [(inputs, References)]: the tables built last (``build``)
+_WRITING: list = []  # the thread writing the large tables built last to disk (not daemonic: exit waits for it)
 _CODE: list = []     # the digest of the modules that make the tables (``_disk_entry``)
 _SOURCES = ("reference.py", "path.py", "dubins.py", "formation.py", "disk.py")
 
@@ -563,7 +565,8 @@ def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: fl
     run in the same process then does not build them a second time. :func:`forget`
     lets them go. Large tables (``DISK_MIN``) are kept on disk as well, under a digest of
     the inputs, of the code that makes them and of NumPy's version, and mapped back by
-    any later process: the same tables, bit for bit.
+    any later process: the same tables, bit for bit. They are written on a thread of their
+    own (NumPy writes without the GIL) while the caller goes on; :func:`forget` waits for it.
     """
     key = (path.start_pose, path.segments, formation, cfg, float(lead_in), float(dubins_length),
            float(lead_out), None if drag_per_m is None else float(drag_per_m), GRID, MAX_CELLS, REFERENCE_STEP)
@@ -576,15 +579,18 @@ def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: fl
     refs = _from_disk(entry, path, formation, prof, cfg)
     if refs is None:
         refs = References(path, formation, prof, cfg, knots)
-        if len(refs.offsets) * len(refs.sigma) >= DISK_MIN:
-            _to_disk(refs, entry)
+        if len(refs.offsets) * len(refs.sigma) >= DISK_MIN:     # written while the caller goes on (its build)
+            _WRITING.append(threading.Thread(target=_to_disk, args=(refs, entry), name="hoverform-tables"))
+            _WRITING[-1].start()
     _LAST.append((key, refs))
     return refs
 
 
 def forget() -> None:
     """Drop the tables that :func:`build` keeps in memory (e.g. before other processes run
-    the jobs; they find large tables on disk)."""
+    the jobs; they find large tables on disk: a write still going on is waited for)."""
+    while _WRITING:
+        _WRITING.pop().join()
     _LAST.clear()
 
 

@@ -67,8 +67,8 @@ def cache(tmp_path, monkeypatch):
 
 def test_tables_found_on_disk_are_the_tables_made_bit_for_bit(cache, monkeypatch):
     made = validate(CFG).refs
+    reference.forget()                                  # as a new process (the tables' write waited for)
     assert len(list(cache.iterdir())) == 1
-    reference.forget()                                  # as a new process
 
     def no_build(*a, **k):
         raise AssertionError("made again")
@@ -89,6 +89,7 @@ def test_tables_found_on_disk_are_the_tables_made_bit_for_bit(cache, monkeypatch
 def test_other_inputs_are_other_files_and_small_tables_stay_in_memory(cache, monkeypatch):
     validate(CFG)
     validate(RunConfig(scenario=CFG.scenario, formation=CFG.formation, reference=ReferenceConfig(u_ref=0.2)))
+    reference.forget()                                  # its write waited for
     assert len(list(cache.iterdir())) == 2
     monkeypatch.setattr(reference, "DISK_MIN", 10 ** 12)
     validate(RunConfig())
@@ -97,10 +98,10 @@ def test_other_inputs_are_other_files_and_small_tables_stay_in_memory(cache, mon
 
 def test_a_damaged_cache_file_warns_and_the_tables_are_made_again(cache):
     made = validate(CFG).refs
+    reference.forget()
     (entry,) = cache.iterdir()
     table = entry / "u_r.npy"
     table.write_bytes(table.read_bytes()[:5000])
-    reference.forget()
     with pytest.warns(RuntimeWarning, match="unreadable"):
         again = validate(CFG).refs
     np.testing.assert_array_equal(again.d_ref, made.d_ref)
@@ -117,5 +118,6 @@ def test_an_unwritable_cache_warns_and_the_run_goes_on(tmp_path, monkeypatch):
     reference.forget()
     with pytest.warns(RuntimeWarning, match="could not keep the reference tables on disk"):
         refs = validate(CFG).refs
+        reference.forget()                              # the write (on its own thread) waited for
     assert refs.d_ref.shape[0] == 8
     reference.forget()
