@@ -47,8 +47,10 @@ from .path import OK, Path
 GRID = 0.002      # m, finest table resolution along each craft's own arc length
 MAX_CELLS = 8000  # table cells per craft at most: long (scaled) paths get a coarser grid
 REFERENCE_STEP = 10  # every 10th sample of each reference path is kept for plots and logs
-# the tables are made on threads (hoverform.threads; the projection of 256 members, in BANDs, on 2
-# cores: 1.8x faster than on one)
+# the tables are made on threads (hoverform.threads). Since the rigid sweep is projected in closed
+# form (Path.project_swept) their NumPy calls are short and two threads gain little: a 1024-member
+# grid's validation 1.58-1.62 s on 2 cores, 1.67-1.89 s on one (it was 1.8x when the projection was
+# a whole-path search per point)
 BAND = 8
 """Craft projected in one call when the tables are made: long enough NumPy loops for the threads
 to run side by side (each point's projection is its own: the same values in any band)."""
