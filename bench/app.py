@@ -168,7 +168,7 @@ def _single(session, args, config_name: str) -> int:
         cfg = session.compose_config(config_name=config_name, overrides=args.overrides, run_mode=RunMode.RUN)
         with open_dict(cfg):
             del cfg["hydra"]
-        translate(OmegaConf.to_container(cfg, resolve=True))
+        translate(OmegaConf.to_container(cfg, resolve=True), prepare=True)     # the job runs next, here
     except Exception as exc:  # noqa: BLE001 - one line, exit 2
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise

@@ -136,13 +136,15 @@ def check_bench(bench: dict) -> BenchConfig:
     return BenchConfig(**given)
 
 
-def translate(container: dict, check: bool = True) -> tuple[RunConfig, BenchConfig]:
+def translate(container: dict, check: bool = True, prepare: bool = False) -> tuple[RunConfig, BenchConfig]:
     """Resolved bench config (plain dict) -> (hoverform RunConfig, BenchConfig).
 
     Raises ConfigError (one line, naming the field) for anything invalid,
     including a solver plug-in that is unknown or not installed here, or one of
     its options. ``check=False`` skips ``hoverform.validate`` (the job: its run
-    validates once, and the sweep validated every job before launch).
+    validates once, and the sweep validated every job before launch). ``prepare``:
+    the job runs next in this process (``hoverform.validate``'s prepare: its code
+    compiles beside the tables).
     """
     run, bench = split_config(container)
     bench = check_bench(bench)
@@ -150,7 +152,7 @@ def translate(container: dict, check: bool = True) -> tuple[RunConfig, BenchConf
     from hoverform import validate
 
     if check and bench.task == "run":
-        validate(cfg)    # path, formation, references, gains, solver plug-in and its options
+        validate(cfg, prepare=prepare)    # path, formation, references, gains, solver plug-in and its options
     return cfg, bench
 
 

@@ -140,9 +140,11 @@ def _env_overrides(n_jobs: int, parallel: bool) -> list[str]:
     return [f"++hydra.job.env_set.{ENV_N_JOBS}={n_jobs}", f"++hydra.job.env_set.{ENV_PARALLEL}={int(parallel)}"]
 
 
-def _validate(session: Session, master: DictConfig, jobs: list[Job], launch: list[list[str]]) -> list[str]:
+def _validate(session: Session, master: DictConfig, jobs: list[Job], launch: list[list[str]],
+              prepare: bool = False) -> list[str]:
     """Compose (with the overrides it will be launched with), resolve and translate
-    every job; BadConfig on the first bad one. Returns the run_id of each job."""
+    every job; BadConfig on the first bad one. Returns the run_id of each job.
+    ``prepare``: the one job runs next in this process (its code compiles beside its tables)."""
     from hydra.core.hydra_config import HydraConfig
 
     ids = []
@@ -154,7 +156,7 @@ def _validate(session: Session, master: DictConfig, jobs: list[Job], launch: lis
             with open_dict(jc):
                 del jc["hydra"]
             container = OmegaConf.to_container(jc, resolve=True)
-            cfg, bench = translate(container)
+            cfg, bench = translate(container, prepare=prepare)
         except (ConfigError, BadConfig) as exc:
             raise BadConfig((f"{where}: " if where else "") + one_line(exc)) from None
         except Exception as exc:  # noqa: BLE001 - Hydra/OmegaConf composition errors
@@ -199,7 +201,7 @@ def prepare(session: Session, overrides: list[str], config_name: str = CONFIG_NA
             master.hydra.overrides.hydra = (list(master.hydra.overrides.hydra)
                                             + _env_overrides(len(jobs), parallel))
         launch = [_launch_overrides(j, sweep_dir) for j in jobs]
-        ids = _validate(session, master, jobs, launch)
+        ids = _validate(session, master, jobs, launch, prepare=len(jobs) == 1 and not parallel)
     except BadConfig:
         raise
     except Exception as exc:  # noqa: BLE001 - composition errors: one line

@@ -114,21 +114,36 @@ class _MPC:
         self.u_lo, self.u_hi = np.array([vp.tau1_min, -vp.tau2_max]), np.array([vp.tau1_max, vp.tau2_max])   # (2,) input box
         self.prev = None            # (t0 or s0 per craft, the plan (n, N, per node: states, inputs))
         self.rescue = None          # full-NLP solver of the same OCP, for a failed RTI step
-        # the warm start compiled on all craft (beside the solver's own functions), where the
-        # solver compiles those (the real-time iterations' ``codegen``) and N is small
-        fast = getattr(solver.options, "codegen", False) and ocp.N <= MAX_SHIFT_POINTS
-        fn = self.warm_function() if fast else None
+        fn = self._compiled_warm(ocp, solver, mpc)
         if fn is not None:
             codegen.prepare(fn, self.n_craft)
         solver.build(ocp.nlp)
         self.warm = codegen.batched(fn, self.n_craft, reuse=True) if fn is not None else None   # used up in its step
 
-    def warm_function(self) -> ca.Function:
+    @classmethod
+    def prepare(cls, ocp, solver: Solver, mpc: MpcConfig, n_craft: int) -> None:
+        """Start compiling, in the background, what a controller of ``ocp`` with ``solver`` waits
+        for when it is made (the solver's code, then the warm start's): made later in the same
+        process, with the same solver, it finds them compiling or compiled."""
+        solver.prepare(ocp.nlp)
+        fn = cls._compiled_warm(ocp, solver, mpc)
+        if fn is not None:
+            codegen.prepare(fn, n_craft)
+
+    @classmethod
+    def _compiled_warm(cls, ocp, solver: Solver, mpc: MpcConfig) -> ca.Function | None:
+        """The warm start compiled on all craft (beside the solver's own functions), where the
+        solver compiles those (the real-time iterations' ``codegen``) and N is small; else None."""
+        fast = getattr(solver.options, "codegen", False) and ocp.N <= MAX_SHIFT_POINTS
+        return cls.warm_function(ocp, mpc) if fast else None
+
+    @staticmethod
+    def warm_function(ocp, mpc: MpcConfig) -> ca.Function:
         """SX function of one craft that the controller runs compiled on all craft at once: here
         the warm start's interpolation (tau_new (N,), the previous plan (per node, N)) -> the plan
         at tau_new (``Collocation.interpolation_function``)."""
-        N = self.ocp.N
-        return self.ocp.coll.interpolation_function(self.ocp.nlp.x.numel() // (self.ocp.n_craft * N))
+        N = ocp.N
+        return ocp.coll.interpolation_function(ocp.nlp.x.numel() // (ocp.n_craft * N))
 
     def _finish(self, res, t_params, node_pos, fallback, state) -> Plan:
         t1 = time.perf_counter()
@@ -233,7 +248,8 @@ class SpatialMPC(_MPC):
         self.node_gaps = (ocp.coll.tau + 1.0) * mpc.horizon / 2.0      # the nodes' arc lengths ahead of the craft (m)
         self._no_plan = np.zeros((self.n_craft, NZ * ocp.N))     # step_data's plan before the first
 
-    def warm_function(self) -> ca.Function:
+    @staticmethod
+    def warm_function(ocp, mpc: MpcConfig) -> ca.Function:
         """SX function of one craft that ``step_data`` runs compiled on all craft at once:
         (measured state (6,), path coordinates s, d, e (3,), the look-up's columns (``look_up``,
         2 N + 2) and their fractions, speed factor, the previous plan's s_0 and plan (NZ, N), and
@@ -241,7 +257,7 @@ class SpatialMPC(_MPC):
         ``References.brackets``: lo, then hi)) -> (NLP parameters (N_XI + 3 N,), warm guess
         (NZ N,), stalled, d_ref now and u_r at the slot now): the arithmetic of ``step_data``'s
         NumPy path, the same operations in the same order."""
-        N, H, M = self.ocp.N, self.mpc.horizon, 2 * self.ocp.N + 2
+        N, H, M = ocp.N, mpc.horizon, 2 * ocp.N + 2
         state, coords, factor, p0 = ca.SX.sym("state", 6), ca.SX.sym("coords", 3), ca.SX.sym("factor"), ca.SX.sym("p0")
         cols, f = ca.SX.sym("cols", M), ca.SX.sym("f", M)
         kb, db, ub = (ca.SX.sym(k, len(range(M)[at]), 2) for k, at in zip(("kappa", "d_ref", "u_r"), looked_up(N)))
@@ -251,10 +267,10 @@ class SpatialMPC(_MPC):
             return ca.vertcat(*[b[i, 0] * (1.0 - f[j]) + b[i, 1] * f[j] for i, j in enumerate(range(M)[at])])
 
         kap, dref, ur = (lerp(b, at) for b, at in zip((kb, db, ub), looked_up(N)))
-        u0, e, stalled = lifted_surge(state[3], state[4], coords[1], coords[2], kap[0], self.mpc.sdot_min, SX_OPS)
+        u0, e, stalled = lifted_surge(state[3], state[4], coords[1], coords[2], kap[0], mpc.sdot_min, SX_OPS)
         xi0 = ca.vertcat(u0, state[4], state[5], coords[1], e)
         tau = ca.fmin(ca.fmax(2.0 * (cols[:N] - p0) / H - 1.0, -1.0), 1.0)      # as _shifted
-        shifted = self.ocp.coll.interpolation_function(NZ)(tau, plan)
+        shifted = ocp.coll.interpolation_function(NZ)(tau, plan)
         guess = ca.horzcat(ca.vertcat(xi0, shifted[N_XI:, 0]), shifted[:, 1:])
         return ca.Function("spatial_step_data", [state, coords, cols, f, factor, p0, plan, kb, db, ub],
                            [ca.vertcat(xi0, kap, dref[:N], ur[:N] * factor), ca.vec(guess), stalled,

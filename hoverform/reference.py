@@ -570,8 +570,7 @@ def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: fl
     any later process: the same tables, bit for bit. They are written on a thread of their
     own (NumPy writes without the GIL) while the caller goes on; :func:`forget` waits for it.
     """
-    key = (path.start_pose, path.segments, formation, cfg, float(lead_in), float(dubins_length),
-           float(lead_out), None if drag_per_m is None else float(drag_per_m), GRID, MAX_CELLS, REFERENCE_STEP)
+    key = _key(path, formation, cfg, lead_in, dubins_length, lead_out, drag_per_m)
     if _LAST and _LAST[0][0] == key:
         return _LAST[0][1]
     forget()            # the old tables are not held while the new ones are made
@@ -586,6 +585,22 @@ def build(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: fl
             _WRITING[-1].start()
     _LAST.append((key, refs))
     return refs
+
+
+def to_make(path: Path, formation: Formation, cfg: ReferenceConfig, *, lead_in: float, dubins_length: float,
+            lead_out: float, drag_per_m: float | None = None) -> bool:
+    """Whether :func:`build` of these inputs would make large tables (``DISK_MIN``): neither kept
+    in memory nor on disk, a second or more of work (an estimate of their size, before they exist)."""
+    key = _key(path, formation, cfg, lead_in, dubins_length, lead_out, drag_per_m)
+    samples = (path.length - formation.extent_ahead) / max(GRID, path.length / MAX_CELLS)
+    return ((formation.n + 1) * samples >= DISK_MIN and not (_LAST and _LAST[0][0] == key)
+            and not (_disk_entry(key) / disk.META).exists())
+
+
+def _key(path, formation, cfg, lead_in, dubins_length, lead_out, drag_per_m) -> tuple:
+    """What the tables of :func:`build` are made of (its inputs and this module's resolutions)."""
+    return (path.start_pose, path.segments, formation, cfg, float(lead_in), float(dubins_length),
+            float(lead_out), None if drag_per_m is None else float(drag_per_m), GRID, MAX_CELLS, REFERENCE_STEP)
 
 
 def forget() -> None:

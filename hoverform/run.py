@@ -44,6 +44,15 @@ class Checked:
     formation: Formation
     refs: reference.References
     gains: updater.Gains
+    prepared: tuple | None = None   # (OCP, solver) whose compiled code validation started; the first build takes them
+
+    def take_prepared(self) -> tuple | None:
+        """The (OCP, solver) that validation made and started compiling, once: a second build
+        from the same validation makes its own (a solver serves one controller)."""
+        out, self.prepared = self.prepared, None
+        if out is not None:
+            _PREPARED.clear()
+        return out
 
     @property
     def offsets(self) -> np.ndarray:
@@ -116,21 +125,30 @@ def _collocation(mpc):
         raise ConfigError(f"mpc.{field}", getattr(mpc, field, exc.value), exc.why) from None
 
 
-def validate(cfg: RunConfig) -> Checked:
+def validate(cfg: RunConfig, prepare: bool = False) -> Checked:
     """Every check that needs no NLP: path, formation, references, gains, solver and its
     options. What it built is returned, for :func:`build` (and :func:`run`) to use.
 
     Raises ConfigError (one line naming the field) on the first bad value; cheap
-    enough to run for every job of a sweep before any job starts.
+    enough to run for every job of a sweep before any job starts. ``prepare``: this
+    process builds the run next, so where large reference tables are to be made, the
+    controller's OCP and solver are made first and their code compiles beside the tables
+    (``Checked.prepared``).
     """
     if not isinstance(cfg, RunConfig):
         raise ConfigError("config", type(cfg).__name__, "run() takes a hoverform.RunConfig")
     path, dub_len, form, sc = _plan(cfg)
     mpc = cfg.mpc
     check_length(cfg, sc, path, dub_len)
+    tables = dict(lead_in=sc.lead_in, dubins_length=dub_len, lead_out=sc.lead_out,
+                  drag_per_m=cfg.vehicle.du / cfg.vehicle.m)
+    prepared = None
+    if prepare:     # a validation that prepared this config before hands its OCP and solver on (the job after planning)
+        prepared = _PREPARED.pop()[1] if _PREPARED and _PREPARED[-1][0] == cfg else None
+        if prepared is None and reference.to_make(path, form, cfg.reference, **tables):
+            prepared = _prepare(cfg, form)
     try:
-        refs = reference.build(path, form, cfg.reference, lead_in=sc.lead_in, dubins_length=dub_len,
-                               lead_out=sc.lead_out, drag_per_m=cfg.vehicle.du / cfg.vehicle.m)
+        refs = reference.build(path, form, cfg.reference, **tables)
     except ArgumentError as exc:    # name the config field
         if exc.field != "offsets":    # lead_in: shorter than the formation's extent behind V_c
             raise ConfigError(f"scenario.{exc.field}", exc.value, exc.why) from None
@@ -149,26 +167,48 @@ def validate(cfg: RunConfig) -> Checked:
     families, why = UNSUPPORTED.get(cfg.vehicle.name, ((), ""))
     if mpc.nodes in families:
         warnings.warn(f"vehicle {cfg.vehicle.name} is unsupported with mpc.nodes={mpc.nodes}: {why}", stacklevel=2)
-    return Checked(cfg, path, form, refs, updater.gains(cfg.velocity_updater, form.k2_signs()))
+    if prepared is not None:
+        _PREPARED[:] = [(cfg, prepared)]
+    return Checked(cfg, path, form, refs, updater.gains(cfg.velocity_updater, form.k2_signs()), prepared)
+
+
+_PREPARED: list = []    # [(config, (OCP, solver))]: the last prepared validation's, until a build takes them
+
+
+def _spatial_ocp(cfg: RunConfig, n: int):
+    """The spatial OCP of a run of n craft: one craft's, batched, per vehicle; else all of them."""
+    mpc = cfg.mpc
+    return ocp_spatial.build(1 if mpc.decomposition == "per_vehicle" else n, cfg.vehicle, _collocation(mpc), mpc)
+
+
+def _prepare(cfg: RunConfig, form: Formation) -> tuple | None:
+    """(OCP, solver) of a spatial run, their compilers started (``SpatialMPC.prepare``); None for
+    the time formulation, or where a value is bad (its own check names it, in its turn)."""
+    if cfg.mpc.formulation != "spatial":
+        return None
+    try:
+        ocp, solver = _spatial_ocp(cfg, form.n + 1), make_solver(cfg.solver)
+        SpatialMPC.prepare(ocp, solver, cfg.mpc, form.n + 1)
+    except (ArgumentError, ConfigError):
+        return None
+    return ocp, solver
 
 
 def build(run: RunConfig | Checked) -> Setup:
-    """The OCP and the solver, built once, for a config (validated first) or a validated run."""
-    ck = run if isinstance(run, Checked) else validate(run)
+    """The OCP and the solver, built once, for a config (validated first, its compiles beside
+    its tables) or a validated run."""
+    ck = run if isinstance(run, Checked) else validate(run, prepare=True)
     cfg, path, form, refs = ck.cfg, ck.path, ck.formation, ck.refs
     mpc = cfg.mpc
     n = form.n + 1
-    coll = _collocation(mpc)
-    solver = make_solver(cfg.solver)
     if mpc.formulation == "spatial":
-        n_ocp = 1 if mpc.decomposition == "per_vehicle" else n
-        ocp = ocp_spatial.build(n_ocp, cfg.vehicle, coll, mpc)
+        ocp, solver = ck.take_prepared() or (_spatial_ocp(cfg, n), make_solver(cfg.solver))
         ctrl = SpatialMPC(ocp, solver, refs, path, mpc, cfg.vehicle, cfg.solver.max_failures, n_craft=n)
     else:
         T = mpc.time_horizon or mpc.horizon / cfg.reference.u_ref
-        ocp = ocp_temporal.build(n, cfg.vehicle, coll, mpc, T)
-        ctrl = TemporalMPC(ocp, solver, refs, mpc, cfg.vehicle, cfg.solver.max_failures)
-    return Setup(cfg, path, form, refs, ck.gains, ctrl)
+        ocp = ocp_temporal.build(n, cfg.vehicle, _collocation(mpc), mpc, T)
+        ctrl = TemporalMPC(ocp, make_solver(cfg.solver), refs, mpc, cfg.vehicle, cfg.solver.max_failures)
+    return Setup(cfg, path, form, refs, ck.gains, controller=ctrl)
 
 
 def nlp_sizes(cfg: RunConfig) -> dict:

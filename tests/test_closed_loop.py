@@ -253,3 +253,43 @@ def test_the_record_reads_the_plans_tables_as_its_own(monkeypatch, kw):
         np.testing.assert_array_equal(a[col].to_numpy().view(np.int64), b[col].to_numpy().view(np.int64), err_msg=col)
     if "reference" in kw:        # the two tables differ: the test tells them apart
         assert (a.d_ref != a.d - a.lat_err).mean() > 0.5
+
+
+# --- a first run compiles its controller's code beside its large reference tables ------
+
+def test_a_prepared_validation_compiles_before_the_tables_and_its_build_takes_its_solver(monkeypatch):
+    """``validate(prepare=True)`` makes the OCP and solver and starts their compilers before the
+    tables (where large ones are to be made: ``reference.to_make``, forced here); the first build
+    takes that solver, a second one makes its own; the closed loop is the one of a plain run."""
+    from hoverform import codegen, reference
+    from hoverform.run import build, validate
+    cfg = RunConfig(solver=SolverConfig(name="rti_daqp"), max_steps=40)
+    order = []
+    prepare, make_tables = codegen.prepare, reference.References.__init__
+
+    def spy_prepare(fn, *a, **k):
+        order.append(fn.name())
+        return prepare(fn, *a, **k)
+
+    def spy_tables(self, *a, **k):
+        order.append("tables")
+        return make_tables(self, *a, **k)
+
+    monkeypatch.setattr(codegen, "prepare", spy_prepare)
+    monkeypatch.setattr(reference.References, "__init__", spy_tables)
+    monkeypatch.setattr(reference, "to_make", lambda *a, **k: True)
+    reference.forget()
+    plain = validate(cfg)
+    assert plain.prepared is None and order == ["tables"]      # a sweep's validation: no OCP, no compiler
+    reference.forget()
+    order.clear()
+    ck = validate(cfg, prepare=True)
+    assert order.index("rti_lin") < order.index("tables") and order.index("spatial_step_data") < order.index("tables")
+    ocp, solver = ck.prepared
+    su = build(ck)
+    assert su.controller.solver is solver and su.controller.ocp is ocp and ck.prepared is None
+    assert build(ck).controller.solver is not solver             # a solver serves one controller
+    timings = ["solve_time", "t_params", "t_solve", "t_extract", "t_step"]
+    first = hoverform.run(validate(cfg, prepare=True)).steps.drop(columns=timings)
+    again = hoverform.run(plain).steps.drop(columns=timings)
+    assert first.equals(again) and len(first) == 4 * 40

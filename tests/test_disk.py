@@ -121,3 +121,18 @@ def test_an_unwritable_cache_warns_and_the_run_goes_on(tmp_path, monkeypatch):
         reference.forget()                              # the write (on its own thread) waited for
     assert refs.d_ref.shape[0] == 8
     reference.forget()
+
+
+def test_tables_to_make_are_large_ones_neither_in_memory_nor_on_disk(cache, monkeypatch):
+    from hoverform.run import _plan
+    path, dub, form, sc = _plan(CFG)
+    kw = dict(lead_in=sc.lead_in, dubins_length=dub, lead_out=sc.lead_out, drag_per_m=CFG.vehicle.du / CFG.vehicle.m)
+    assert reference.to_make(path, form, CFG.reference, **kw)
+    validate(CFG)
+    assert not reference.to_make(path, form, CFG.reference, **kw)          # in memory
+    reference.forget()
+    assert not reference.to_make(path, form, CFG.reference, **kw)          # on disk
+    other = ReferenceConfig(u_ref=0.2)
+    assert reference.to_make(path, form, other, **kw)
+    monkeypatch.setattr(reference, "DISK_MIN", 10 ** 12)                   # small: made in a moment
+    assert not reference.to_make(path, form, other, **kw)

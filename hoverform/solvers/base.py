@@ -133,6 +133,11 @@ class Solver(ABC):
     def build(self, nlp: NLP) -> None:
         """Create the solver for ``nlp`` (called once per run)."""
 
+    def prepare(self, nlp: NLP) -> None:
+        """Start, in the background, what :meth:`build` of ``nlp`` would wait for (compiled code),
+        so that other work runs beside it; the build of the same NLP then finishes it. Nothing
+        by default."""
+
     #: True for plug-ins that solve one QP per step (real-time iteration): when that QP
     #: fails, the controller solves the full NLP of the same step before it falls back
     one_qp = False

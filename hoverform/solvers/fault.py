@@ -146,6 +146,9 @@ class Fault(Solver):
         self.nlp = nlp
         self.inner.build(nlp)
 
+    def prepare(self, nlp: NLP) -> None:
+        self.inner.prepare(nlp)
+
     def _inject(self, p) -> bool:
         """Whether this call gets a fault: decided once per step (a call with new parameters)."""
         self.calls += 1

@@ -83,8 +83,20 @@ class RealTimeIteration(Solver):
     qp_default = "daqp"
     one_qp = True
     Options = RtiOptions
+    _prepared: NLP | None = None     # the NLP that ``prepare`` made this iteration's functions for
 
     def build(self, nlp: NLP) -> None:
+        if self._prepared is not nlp:
+            self.prepare(nlp)
+        o = self.options
+        # the linearisation's outputs are used up within its step: one buffer kept for every call
+        self.lin, self.cost = (codegen.batched(fn, self.n, shared, o.codegen, reuse=fn is self._compiled[0][0])
+                               for fn, shared in self._compiled)
+        self.started = False
+
+    def prepare(self, nlp: NLP) -> None:
+        """Everything of :meth:`build` but loading the compiled code: the QP back end set up, the
+        linearisation and the model cost made, and their compilers started."""
         self.nlp = nlp
         o = self.options
         self.qp = BACKENDS[o.qp or self.qp_default](o)
@@ -128,14 +140,12 @@ class RealTimeIteration(Solver):
             dz, viol = self.first.function(grad, ca.vertcat(*J.nonzeros()), lo - at, hi - at, *consts)
             ins, outs = ins + [*consts, Hs], outs + [dz, viol, model(f, grad, dz)]
         lin = ca.Function("rti_lin", ins, outs, {"cse": True})     # the model's sin and cos once each: 52 -> 14 a block
-        compiled = [(lin, tuple(range(2, len(ins)))), (cost, (3,))]
-        for fn, shared in compiled:      # both compilers started at once, each beside the other
+        self._compiled = [(lin, tuple(range(2, len(ins)))), (cost, (3,))]
+        for fn, shared in self._compiled:      # both compilers started at once, each beside the other
             codegen.prepare(fn, n, shared, o.codegen)
         self.H_nz = np.array(H.nonzeros())
         self.consts = (np.r_[lbz, lbg], np.r_[ubz, ubg]) + ((*self.first.consts, self.H_nz) if self.first else ())
-        # the linearisation's outputs are used up within its step: one buffer kept for every call
-        self.lin, self.cost = (codegen.batched(fn, n, shared, o.codegen, reuse=fn is lin) for fn, shared in compiled)
-        self.started = False
+        self._prepared = nlp
 
     def qp_at(self, X: np.ndarray, P: np.ndarray):
         """The blocks' QPs at the guess X (n, nz) and parameters P (n, np): (q, J's nonzeros, bl, bu)
