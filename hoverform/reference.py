@@ -82,13 +82,20 @@ def smoothstep(xk: np.ndarray, yk: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def interp_sided(x: np.ndarray, xp: np.ndarray, fp: np.ndarray, left: np.ndarray) -> np.ndarray:
     """np.interp for a non-decreasing xp that repeats an abscissa at a jump: at such an
-    x, the value before the jump where ``left`` and after it elsewhere."""
-    j = np.searchsorted(xp, x, side="right")
-    j[left] = np.searchsorted(xp, x[left], side="left")
-    j = np.clip(j - 1, 0, len(xp) - 2)
-    dx = xp[j + 1] - xp[j]
-    t = np.clip(np.where(dx > 0.0, (x - xp[j]) / np.where(dx > 0.0, dx, 1.0), 0.0), 0.0, 1.0)
-    return fp[j] + t * (fp[j + 1] - fp[j])
+    x, the value before the jump where ``left`` and after it elsewhere. Row by row for 2-D
+    operands (x, left (rows, n); xp, fp (rows, m))."""
+    x, xp, fp, left = np.atleast_2d(x, xp, fp, left)
+    j = np.empty(x.shape, np.intp)
+    for r in range(len(x)):       # np.searchsorted is 1-D
+        j[r] = np.searchsorted(xp[r], x[r], side="right")
+        j[r, left[r]] = np.searchsorted(xp[r], x[r, left[r]], side="left")
+    j = np.clip(j - 1, 0, xp.shape[1] - 2)
+    x0, x1 = np.take_along_axis(xp, j, 1), np.take_along_axis(xp, j + 1, 1)
+    f0, f1 = np.take_along_axis(fp, j, 1), np.take_along_axis(fp, j + 1, 1)
+    dx = x1 - x0
+    t = np.clip(np.where(dx > 0.0, (x - x0) / np.where(dx > 0.0, dx, 1.0), 0.0), 0.0, 1.0)
+    out = f0 + t * (f1 - f0)
+    return out if np.ndim(left) > 1 or out.shape[0] > 1 else out[0]
 
 
 def slot_speed_ratio(kappa_c, a: float, b: float):
@@ -224,8 +231,8 @@ class References:
         M = int(np.ceil((s_hi - s_lo).max() / self.grid)) + 1
         self.s_lo, self.M = s_lo, M
         s_top = s_lo + self.grid * (M - 1)          # each craft's last uniform node
-        def own_s(k):     # craft k's own arc length along V_c's samples, made monotone
-            return np.maximum.accumulate(self.s_of_sigma[k, start:])
+        def own_s(rows):     # the crafts' own arc lengths along V_c's samples, made monotone
+            return np.maximum.accumulate(self.s_of_sigma[rows, start:], axis=-1)
 
         breaks = [np.unique(np.r_[own_s(k)[at_switch], path.switch_points[
             (path.switch_points > s_lo[k]) & (path.switch_points < s_top[k])]]) for k in range(n_craft)]
@@ -244,27 +251,34 @@ class References:
         # kappa at the nodes as the path segment each lies on (the side a break names): 1 byte, not 8
         self.segment = np.empty((n_craft, n_nodes), np.min_scalar_type(len(path.segments)))
         seg_sig, seg_sw = path.segment_index(sig), path.segment_index(sig[at_switch], side="left")   # V_c's
-        def tabulate(k):     # craft k's row of every table; its approximation's knots
-            sk, dk = own_s(k), d_of_sigma[k, start:]
-            xk, left = self.craft_nodes(k)
-            x_in = np.clip(xk, 0.0, path.length)
-            self.segment[k] = path.segment_index(x_in)
-            self.segment[k, left] = path.segment_index(x_in[left], side="left")
-            knots = self._knots(sig, sk, sigma_knots)
-            if self.cfg.speed == "rigid":
-                # the slot's speed jumps at V_c's switch points: both sides are samples there
-                ratio = slot_speed_ratio(path.segment_curvatures, *self.offsets[k])     # per segment of V_c's
-                ratio_r, ratio_l = ratio[seg_sig], ratio[seg_sw]
-                xp = np.insert(sk, at_switch, sk[at_switch])
-                fp = np.insert(u_c * ratio_r, at_switch, u_c[at_switch] * ratio_l)
-                self.u_r[k] = interp_sided(xk, xp, fp, left)
-            else:
-                g_sig = 1.0 - path.curvature(np.clip(sk, 0, path.length)) * dk
-                self.u_r[k] = np.interp(xk, sk, self._speed_at_knots(sig, g_sig, u_c, knots, T))
-            self.d_exact[k] = np.interp(xk, sk, dk)
-            return np.interp(knots, sig, sk), np.interp(knots, sig, dk)
+        rigid = self.cfg.speed == "rigid"
 
-        self._approx_knots = threads.each(tabulate, n_craft)
+        def tabulate(band):     # the rows of every table of craft BAND band ..; their approximations' knots
+            rows = slice(BAND * band, min(n_craft, BAND * (band + 1)))
+            sk, dk = own_s(rows), d_of_sigma[rows, start:]
+            xk, left = self._nodes(rows)
+            x_in = np.clip(xk, 0.0, path.length)
+            seg = path.segment_index(x_in)
+            seg[left] = path.segment_index(x_in[left], side="left")
+            self.segment[rows] = seg
+            if rigid:
+                # the slot's speed jumps at V_c's switch points: both sides are samples there
+                a, b = self.offsets[rows, :1], self.offsets[rows, 1:]
+                ratio = slot_speed_ratio(path.segment_curvatures[None, :], a, b)     # per segment of V_c's
+                xp = np.insert(sk, at_switch, sk[:, at_switch], axis=1)
+                fp = np.insert(u_c * ratio[:, seg_sig], at_switch, u_c[at_switch] * ratio[:, seg_sw], axis=1)
+                self.u_r[rows] = interp_sided(xk, xp, fp, left)
+            out = []
+            for i, k in enumerate(range(rows.start, rows.stop)):
+                knots = self._knots(sig, sk[i], sigma_knots)
+                if not rigid:
+                    g_sig = 1.0 - path.curvature(np.clip(sk[i], 0, path.length)) * dk[i]
+                    self.u_r[k] = np.interp(xk[i], sk[i], self._speed_at_knots(sig, g_sig, u_c, knots, T))
+                self.d_exact[k] = np.interp(xk[i], sk[i], dk[i])
+                out.append((np.interp(knots, sig, sk[i]), np.interp(knots, sig, dk[i])))
+            return out
+
+        self._approx_knots = [kn for band in threads.each(tabulate, -(-n_craft // BAND)) for kn in band]
         self.d_ref = self.d_exact if self.cfg.offset == "exact" else self.d_approx
 
     @property
@@ -293,14 +307,24 @@ class References:
         the first of a break's two (its value is the one before the break). Made on demand:
         the uniform grid s_lo + grid i merged with the (sorted) breaks, a uniform node first
         where the two are equal."""
-        uniform, breaks = self.s_lo[k] + self.grid * np.arange(self.M), self.breaks[k]
-        at = np.searchsorted(uniform, breaks, side="right") + np.arange(len(breaks))   # the breaks' places
-        x, first = np.empty(self.M + len(breaks)), np.zeros(self.M + len(breaks), bool)
-        x[at], first[at[::2]] = breaks, True
+        x, first = self._nodes(slice(k, k + 1))
+        return x[0], first[0]
+
+    def _nodes(self, rows: slice) -> tuple[np.ndarray, np.ndarray]:
+        """``craft_nodes`` of the craft ``rows``, (rows, nodes) each."""
+        uniform = self.s_lo[rows, None] + self.grid * np.arange(self.M)
+        breaks = self.breaks[rows]
+        n, m, nb = len(breaks), self.M, breaks.shape[1]
+        at = np.empty((n, nb), np.intp)
+        for r in range(n):         # the breaks' places: np.searchsorted is 1-D
+            at[r] = np.searchsorted(uniform[r], breaks[r], side="right")
+        at += np.arange(nb) + (m + nb) * np.arange(n)[:, None]        # flat, in rows of m + nb nodes
+        x, first = np.empty(n * (m + nb)), np.zeros(n * (m + nb), bool)
+        x[at], first[at[:, ::2]] = breaks, True
         rest = np.ones(len(x), bool)
         rest[at] = False
-        x[rest] = uniform
-        return x, first
+        x[rest] = uniform.ravel()
+        return x.reshape(n, m + nb), first.reshape(n, m + nb)
 
     def _row_shift(self, rows: np.ndarray) -> np.ndarray:
         """Offset that puts each craft's breaks in its own band of one sorted array (every
