@@ -47,11 +47,13 @@ class Checked:
     prepared: tuple | None = None   # (OCP, solver) whose compiled code validation started; the first build takes them
 
     def take_prepared(self) -> tuple | None:
-        """The (OCP, solver) that validation made and started compiling, once: a second build
-        from the same validation makes its own (a solver serves one controller)."""
+        """The (OCP, solver) that validation made and started compiling, to the first build that
+        asks: any later build (of this validation or of another one of the same config) makes its
+        own, since a solver serves one controller."""
         out, self.prepared = self.prepared, None
-        if out is not None:
-            _PREPARED.clear()
+        if out is None or not (_PREPARED and _PREPARED[-1][1] is out):
+            return None             # none, or taken by another build
+        _PREPARED.clear()
         return out
 
     @property
@@ -144,7 +146,7 @@ def validate(cfg: RunConfig, prepare: bool = False) -> Checked:
                   drag_per_m=cfg.vehicle.du / cfg.vehicle.m)
     prepared = None
     if prepare:     # a validation that prepared this config before hands its OCP and solver on (the job after planning)
-        prepared = _PREPARED.pop()[1] if _PREPARED and _PREPARED[-1][0] == cfg else None
+        prepared = _PREPARED[-1][1] if _PREPARED and _PREPARED[-1][0] == cfg else None
         if prepared is None and reference.to_make(path, form, cfg.reference, **tables):
             prepared = _prepare(cfg, form)
     try:

@@ -289,6 +289,11 @@ def test_a_prepared_validation_compiles_before_the_tables_and_its_build_takes_it
     su = build(ck)
     assert su.controller.solver is solver and su.controller.ocp is ocp and ck.prepared is None
     assert build(ck).controller.solver is not solver             # a solver serves one controller
+    one, two = validate(cfg, prepare=True), validate(cfg, prepare=True)
+    assert one.prepared is not None and two.prepared == one.prepared        # the second is handed the first's
+    solver2 = two.prepared[1]
+    assert build(two).controller.solver is solver2        # the first build to ask takes them
+    assert build(one).controller.solver is not solver2    # the other makes its own
     timings = ["solve_time", "t_params", "t_solve", "t_extract", "t_step"]
     first = hoverform.run(validate(cfg, prepare=True)).steps.drop(columns=timings)
     again = hoverform.run(plain).steps.drop(columns=timings)
