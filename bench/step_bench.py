@@ -88,8 +88,8 @@ def closed_loop(case: str, steps: int):
         reference.forget()          # tables made here, not kept from an earlier case or run
         t0 = time.perf_counter()
         validate(cfg)
+        reference.forget()          # as a new process: from disk if they are large (their write waited for)
         t1 = time.perf_counter()
-        reference.forget()          # as a new process: from disk if they are large
         checked = validate(cfg)
         t2 = time.perf_counter()
     su = build(checked)             # in the user's cache: compiled code is reused as in a job
