@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from hoverform.dubins import WORDS, DubinsPath, Segment, all_paths, shortest_path, wrap_angle
@@ -158,14 +158,27 @@ def test_heading_continuous_along_every_word():
 
 # --- an independent check: CSC words by the tangent construction (Appendix A) ----
 
-def csc_by_tangents(start, goal, radius, word):
-    """Lengths of a CSC word from the circles and their common tangent."""
+def _circles(start, goal, radius, word):
+    """(turn sign at the start, at the goal, the centres' gap, its length) of a CSC word."""
     side = {"L": 1.0, "R": -1.0}
     s0, s1 = side[word[0]], side[word[2]]
     c0 = np.array(start[:2]) + s0 * radius * np.array([-math.sin(start[2]), math.cos(start[2])])
     c1 = np.array(goal[:2]) + s1 * radius * np.array([-math.sin(goal[2]), math.cos(goal[2])])
     gap = c1 - c0
-    dist = float(np.hypot(*gap))
+    return s0, s1, gap, float(np.hypot(*gap))
+
+
+def degenerate(start, goal, radius, word):
+    """A CSC word whose tangent is ill-posed: coincident circles (any direction is a tangent:
+    the library turns once, the construction may go round the circle) or touching ones of
+    opposite turns (the word exists or not by rounding)."""
+    s0, s1, _, dist = _circles(start, goal, radius, word)
+    return dist <= 1e-6 * radius if s0 == s1 else abs(dist - 2 * radius) <= 1e-6 * radius
+
+
+def csc_by_tangents(start, goal, radius, word):
+    """Lengths of a CSC word from the circles and their common tangent."""
+    s0, s1, gap, dist = _circles(start, goal, radius, word)
     if s0 == s1:
         straight, psi = dist, math.atan2(gap[1], gap[0])
     else:
@@ -209,15 +222,19 @@ def test_random_poses(start, goal, radius):
 
 @settings(max_examples=200, deadline=None)
 @given(poses, poses, radii)
+@example(start=(0.0, 0.0, 0.0), goal=(7.62939453125e-06, 0.0, 7.62939453125e-06), radius=3.0)     # touching
+@example(start=(0.0, 0.0, 0.0), goal=(2.2888067178428224e-05, 0.0, 7.62939453125e-06), radius=3.0)  # coincident
 def test_csc_words_match_the_tangent_construction(start, goal, radius):
     assume(distinct(start, goal))
     paths = all_paths(start, goal, radius)
     for word in ("LSL", "RSR", "LSR", "RSL"):
+        if degenerate(start, goal, radius, word):
+            continue
         expected = csc_by_tangents(start, goal, radius, word)
         if expected is None:
             assert word not in paths
             continue
-        assume(word in paths)  # a touching-circles case can round either way
+        assert word in paths
         got = seg_lengths(paths[word])
         # a turn of ~2 pi and one of ~0 are the same rounding: compare on the circle
         for g, e in zip(got, expected):
