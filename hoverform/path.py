@@ -320,8 +320,8 @@ class Path:
         status = np.full(n, OK)                 # a foot lies inside its segment: neither end's status
         if rest.size:
             q = np.ascontiguousarray(xy[:, rest])
-            s_r, dist, status[rest] = self._choose(p[rest], *self._candidates_whole(q, self._segment_distances(q)))
-            found = self._coords(p[rest], q, s_r, dist, status[rest])
+            chosen = self._choose(p[rest], *self._candidates_whole(q, self._segment_distances(q)))
+            found = self._coords(p[rest], q, *chosen)
             s[rest], d[rest], status[rest], psi[rest] = found.s, found.d, found.status, found.psi
         return Projection(s, d, status, psi)
 
@@ -531,7 +531,7 @@ class Path:
         margin = self._foot_margin
         closed = (one.reshape(m, n) & (nearest.reshape(m, n) == seg) & formed[:, seg]
                   & (t >= margin) & (t <= length - margin))
-        d = d_form[:, seg] + np.zeros((m, 1))
+        d = d_form[:, seg]
         psi = self._psi0[seg] + self._kappa[seg] * t
         status = np.full((m, n), OK)
         open_ = ~closed
