@@ -84,6 +84,7 @@ def interp_sided(x: np.ndarray, xp: np.ndarray, fp: np.ndarray, left: np.ndarray
     """np.interp for a non-decreasing xp that repeats an abscissa at a jump: at such an
     x, the value before the jump where ``left`` and after it elsewhere. Row by row for 2-D
     operands (x, left (rows, n); xp, fp (rows, m))."""
+    one = np.ndim(x) == 1
     x, xp, fp, left = np.atleast_2d(x, xp, fp, left)
     j = np.empty(x.shape, np.intp)
     for r in range(len(x)):       # np.searchsorted is 1-D
@@ -95,7 +96,7 @@ def interp_sided(x: np.ndarray, xp: np.ndarray, fp: np.ndarray, left: np.ndarray
     dx = x1 - x0
     t = np.clip(np.where(dx > 0.0, (x - x0) / np.where(dx > 0.0, dx, 1.0), 0.0), 0.0, 1.0)
     out = f0 + t * (f1 - f0)
-    return out if np.ndim(left) > 1 or out.shape[0] > 1 else out[0]
+    return out[0] if one else out
 
 
 def slot_speed_ratio(kappa_c, a: float, b: float):

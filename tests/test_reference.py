@@ -286,3 +286,15 @@ def test_tables_made_on_threads_equal_the_tables_made_in_one(monkeypatch):
     for name in ("s_of_sigma", "d_exact", "d_approx", "u_r", "segment", "breaks"):
         np.testing.assert_array_equal(getattr(one, name), getattr(many, name), err_msg=name)
     reference.forget()
+
+
+def test_sided_interpolation_takes_the_side_asked_at_a_jump_row_by_row():
+    from hoverform.reference import interp_sided
+    xp = np.array([0.0, 1.0, 1.0, 2.0])            # a jump at 1: 10 before, 20 after
+    fp = np.array([0.0, 10.0, 20.0, 30.0])
+    x = np.array([0.5, 1.0, 1.0, 1.5, 2.5])
+    left = np.array([False, True, False, False, False])
+    one = interp_sided(x, xp, fp, left)
+    np.testing.assert_array_equal(one, [5.0, 10.0, 20.0, 25.0, 30.0])
+    rows = interp_sided(np.stack([x, x + 1.0]), np.stack([xp, xp + 1.0]), np.stack([fp, -fp]), np.stack([left, left]))
+    np.testing.assert_array_equal(rows, [one, -one])      # each row on its own abscissae
