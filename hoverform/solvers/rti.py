@@ -88,10 +88,10 @@ class RealTimeIteration(Solver):
     def build(self, nlp: NLP) -> None:
         if self._prepared is not nlp:
             self.prepare(nlp)
-        o = self.options
+        (lin, lin_shared), (cost, cost_shared) = self._compiled
         # the linearisation's outputs are used up within its step: one buffer kept for every call
-        self.lin, self.cost = (codegen.batched(fn, self.n, shared, o.codegen, reuse=fn is self._compiled[0][0])
-                               for fn, shared in self._compiled)
+        self.lin = codegen.batched(lin, self.n, lin_shared, self.options.codegen, reuse=True)
+        self.cost = codegen.batched(cost, self.n, cost_shared, self.options.codegen)
         self.started = False
 
     def prepare(self, nlp: NLP) -> None:
