@@ -9,21 +9,36 @@ from __future__ import annotations
 
 import numpy as np
 
-from .vehicle import VehicleParams, rk4_step
+from . import codegen
+from .vehicle import DYNAMICS_PARAMS, VehicleParams, rk4_function, rk4_step
 
 DIRECTION_ANGLE = {"forward": 0.0, "back": np.pi, "left": np.pi / 2, "right": -np.pi / 2}
 
 
 class Plant:
-    """n_craft hovercraft; ``step(inputs, dt)`` advances all of them under zero-order hold."""
+    """n_craft hovercraft; ``step(inputs, dt)`` advances all of them under zero-order hold.
+
+    The RK4 sub-steps (``vehicle.rk4_step``) run compiled on all craft at once (``compiled``, the
+    default, for two craft or more: ``rk4_function`` in SIMD lanes, ``codegen.batched``), else
+    in NumPy. The two give the same bits wherever the C library's sine and cosine give NumPy's
+    (measured on an AVX2 x86-64: the closed loops bit for bit)."""
 
     def __init__(self, vehicle: VehicleParams, state: np.ndarray, substeps: int = 10,
-                 position_noise: float = 0.0, seed: int | None = 0):
+                 position_noise: float = 0.0, seed: int | None = 0, compiled: bool = True):
         self.vehicle, self.substeps = vehicle, substeps
         self.state = np.array(state, float)
         self.failed = np.zeros(len(self.state), bool)
         self.position_noise = position_noise
         self.rng = np.random.default_rng(seed)
+        n = len(self.state)
+        self._rk4 = codegen.batched(rk4_function(), n, shared=(2, 3)) if compiled and n >= 2 else None
+        self._params = np.array([getattr(vehicle, k) for k in DYNAMICS_PARAMS], float)
+        self._h = (np.nan, None)        # (dt, its sub-step as the compiled step reads it): kept while dt holds
+
+    @staticmethod
+    def prepare(n: int) -> None:
+        """Start compiling the RK4 sub-step of a plant of n craft, in the background (``codegen.prepare``)."""
+        codegen.prepare(rk4_function(), n, shared=(2, 3))
 
     def measure(self) -> np.ndarray:
         """The measured state: x, y of every member with Gaussian noise (m); V_c (craft 0) exact."""
@@ -36,7 +51,14 @@ class Plant:
     def step(self, inputs: np.ndarray, dt: float) -> np.ndarray:
         U = np.array(inputs, float)
         U[self.failed] = 0.0
-        x = rk4_step(self.state, U, self.vehicle, dt, self.substeps)
+        if self._rk4 is not None:
+            if self._h[0] != dt:
+                self._h = (dt, np.array([dt / self.substeps]))     # rk4_step's h
+            x = self.state
+            for _ in range(self.substeps):
+                x = self._rk4(x, U, self._h[1], self._params)[0]
+        else:
+            x = rk4_step(self.state, U, self.vehicle, dt, self.substeps)
         x[self.failed, 3:] = 0.0      # a failed craft is stopped dead
         self.state = x
         return x

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -99,11 +100,12 @@ def rates_np(x: np.ndarray, U: np.ndarray, p: VehicleParams) -> np.ndarray:
     return out
 
 
-def rates_ca(x, U, p: VehicleParams):
-    """The same dynamics on CasADi symbols (column vectors 6x1, 2x1)."""
+def rates_ca(x, U, p):
+    """The same dynamics on CasADi symbols (column vectors 6x1, 2x1); ``p`` a VehicleParams or
+    symbols of its numbers (``rk4_function``)."""
     psi, u, v, r = x[2], x[3], x[4], x[5]
-    return ca.vertcat(u * ca.cos(psi) - v * ca.sin(psi), u * ca.sin(psi) + v * ca.cos(psi), r,
-                      *body_accel(u, v, r, U[0], U[1], p))
+    c, s = ca.cos(psi), ca.sin(psi)
+    return ca.vertcat(u * c - v * s, u * s + v * c, r, *body_accel(u, v, r, U[0], U[1], p))
 
 
 def dynamics(p: VehicleParams) -> ca.Function:
@@ -112,13 +114,28 @@ def dynamics(p: VehicleParams) -> ca.Function:
     return ca.Function("hovercraft", [x, U], [rates_ca(x, U, p)], ["x", "U"], ["xdot"])
 
 
-def rk4_step(x: np.ndarray, U: np.ndarray, p: VehicleParams, dt: float, substeps: int = 10) -> np.ndarray:
-    """Integrate ``x`` (..., 6) over ``dt`` s with inputs held (zero-order hold), RK4."""
+def rk4_step(x, U, p: VehicleParams, dt: float, substeps: int = 10, rates=rates_np):
+    """Integrate ``x`` (..., 6) over ``dt`` s with inputs held (zero-order hold), RK4; on NumPy
+    arrays, or (``rates=rates_ca``) on CasADi symbols of one craft."""
     h = dt / substeps
     for _ in range(substeps):
-        k1 = rates_np(x, U, p)
-        k2 = rates_np(x + 0.5 * h * k1, U, p)
-        k3 = rates_np(x + 0.5 * h * k2, U, p)
-        k4 = rates_np(x + h * k3, U, p)
+        k1 = rates(x, U, p)
+        k2 = rates(x + 0.5 * h * k1, U, p)
+        k3 = rates(x + 0.5 * h * k2, U, p)
+        k4 = rates(x + h * k3, U, p)
         x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     return x
+
+
+#: the VehicleParams numbers the dynamics read, in ``rk4_function``'s order
+DYNAMICS_PARAMS = ("m", "Iz", "du", "dv", "dr")
+
+
+def rk4_function() -> ca.Function:
+    """One RK4 sub-step of ``rk4_step`` for one craft as an SX function (x (6), U (2), h (s),
+    the vehicle's ``DYNAMICS_PARAMS``) -> x after h: the vehicle and h are inputs, so one
+    compiled library serves every vehicle and step; the same operations in the same order."""
+    x, U, h = ca.SX.sym("x", N_STATES), ca.SX.sym("U", N_INPUTS), ca.SX.sym("h")
+    p = ca.SX.sym("p", len(DYNAMICS_PARAMS))
+    sym = SimpleNamespace(**{k: p[i] for i, k in enumerate(DYNAMICS_PARAMS)})
+    return ca.Function("rk4", [x, U, h, p], [rk4_step(x, U, sym, h, 1, rates_ca)])

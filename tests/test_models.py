@@ -107,6 +107,33 @@ def test_plant_impulse_and_failure():
     assert x[1, 0] > 0.0
 
 
+@pytest.mark.parametrize("n, substeps, preset", [(2, 10, "mvwt"), (5, 10, "micro"), (9, 3, "mvwt_heavy"),
+                                                (4, 1, "mvwt")])
+def test_the_compiled_plant_steps_as_numpy_rk4(n, substeps, preset):
+    """The plant's compiled RK4 (all craft in SIMD lanes, the vehicle and h as inputs) against
+    rk4_step in NumPy, over steps with inputs that change, a failed craft and a changed dt:
+    the same to rounding (the same bits where libm's sine and cosine are NumPy's)."""
+    vp = PRESETS[preset]
+    rng = np.random.default_rng(n)
+    x0 = np.c_[rng.normal(size=(n, 2)), rng.uniform(-3, 3, n), rng.uniform(0, 0.4, n), rng.normal(0, 0.05, (n, 2))]
+    fast, slow = Plant(vp, x0, substeps), Plant(vp, x0, substeps, compiled=False)
+    assert fast._rk4 is not None and slow._rk4 is None
+    for k in range(6):
+        if k == 3:
+            fast.fail(1), slow.fail(1)
+        U = np.c_[rng.uniform(0, vp.tau1_max, n), rng.uniform(-vp.tau2_max, vp.tau2_max, n)]
+        dt = 0.2 if k < 4 else 0.05
+        a, b = fast.step(U, dt), slow.step(U, dt)
+        assert np.allclose(a, b, rtol=1e-13, atol=1e-13), (k, np.abs(a - b).max())
+        assert np.all(a[1, 3:] == 0.0) if k >= 3 else a[1, 3] != 0.0
+    assert not np.allclose(fast.state, x0)      # it moved
+
+
+def test_a_plant_of_one_craft_steps_in_numpy():
+    assert Plant(VP, np.zeros((1, 6)))._rk4 is None
+    assert Plant(VP, np.zeros((2, 6)))._rk4 is not None
+
+
 def test_vehicle_validation():
     with pytest.raises(ConfigError, match="vehicle.m"):
         VehicleParams(m=-1.0)
