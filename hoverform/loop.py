@@ -25,7 +25,7 @@ from .formation import slot_gaps
 from .mpc import BRAKING, Plan, braking
 from .path import STATUS_REASON
 from .plant import Plant
-from .result import STEP_COLUMNS, Observer, RunResult, StepData, StepSink
+from .result import PER_STEP_COLUMNS, STEP_COLUMNS, Observer, RunResult, StepData, StepSink
 
 STOPPED = 0.01      # m/s: below this every craft counts as stopped after OFF
 STOP_TIMEOUT = 20.0  # s of braking after OFF before the run is ended anyway
@@ -331,27 +331,38 @@ def _step_data(su, m: Measured, truth: Truth, inputs, factor, plan: Plan | None,
 
 
 def _rows(d: StepData, stalled: np.ndarray, t_step: float) -> dict:
-    """Column arrays of one step (one entry per craft)."""
-    n = len(d.state)
+    """One step's columns: an array over craft, or one value for the step (``PER_STEP_COLUMNS``,
+    repeated over its craft by :func:`_columns`; ``craft`` and ``virtual`` are made there)."""
     tm = d.timing
-    rep = lambda v: np.full(n, v)  # noqa: E731
     return {
-        "step": rep(d.step), "t": rep(d.t), "craft": np.arange(n), "virtual": np.arange(n) == 0,
+        "step": d.step, "t": d.t,
         "s": d.path_coords[:, 0], "d": d.path_coords[:, 1], "e_psi": d.path_coords[:, 2],
         "x": d.state[:, 0], "y": d.state[:, 1], "psi": d.state[:, 2],
         "u": d.state[:, 3], "v": d.state[:, 4], "r": d.state[:, 5],
         "tau1": d.inputs[:, 0], "tau2": d.inputs[:, 1],
         "d_ref": d.d_ref, "u_r": d.u_r, "u_rf": d.u_rf, "lat_err": d.lat_err, "ekc": d.ekc,
         "formation_err": d.formation_err,
-        "solve_time": rep(d.solve_time), "iterations": rep(d.iterations), "solver_ok": rep(d.solver_ok),
-        "solver_result": rep(d.solver_result),
-        "objective": rep(d.objective), "t_params": rep(tm.get("t_params", 0.0)),
-        "t_solve": rep(tm.get("t_solve", 0.0)), "t_extract": rep(tm.get("t_extract", 0.0)),
-        "t_step": rep(t_step), "mode": rep(d.mode), "plan": rep(d.plan),
+        "solve_time": d.solve_time, "iterations": d.iterations, "solver_ok": d.solver_ok,
+        "solver_result": d.solver_result,
+        "objective": d.objective, "t_params": tm.get("t_params", 0.0),
+        "t_solve": tm.get("t_solve", 0.0), "t_extract": tm.get("t_extract", 0.0),
+        "t_step": t_step, "mode": d.mode, "plan": d.plan,
         "stalled": stalled.copy(),
     }
 
 
 def _columns(rows: list) -> dict:
-    """Step rows (dicts of per-craft arrays) as one block of columns."""
-    return {c: np.concatenate([r[c] for r in rows]) for c in STEP_COLUMNS}
+    """Step rows (:func:`_rows`) as one block of columns, one entry per (step, craft)."""
+    counts = np.array([len(r["s"]) for r in rows])
+    craft = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    out = {}
+    for c in STEP_COLUMNS:
+        if c in PER_STEP_COLUMNS:
+            out[c] = np.repeat(np.array([r[c] for r in rows]), counts)
+        elif c == "craft":
+            out[c] = craft
+        elif c == "virtual":
+            out[c] = craft == 0
+        else:
+            out[c] = np.concatenate([r[c] for r in rows])
+    return out

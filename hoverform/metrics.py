@@ -12,6 +12,7 @@ import pandas as pd
 
 from .dubins import FEW
 from .formation import slot_gaps
+from .result import PER_STEP_COLUMNS
 
 BOUND = 0.05  # m, the thesis's formation bound
 KDTREE_ABOVE = 64   # craft: above this, the least separation comes from a k-d tree
@@ -126,12 +127,14 @@ STEP_SCALARS = ("step", "t", "s", "solve_time", "t_step", "solver_ok", "solver_r
 
 
 def reduce_step(columns: dict, separation: Separation | None = None) -> dict:
-    """One step's row of per-craft columns (V_c first, then the members) reduced to the
+    """One step's record (``hoverform.loop``: per-craft arrays, V_c first, then the members, and
+    one value of each ``PER_STEP_COLUMNS``) reduced to the
     scalars the run's figures need: V_c's STEP_SCALARS and, over the members, the max
     and sum of |lat_err|, formation_err and |ekc|, their count, their least separation
     (``separation``'s, the formation's :class:`Separation`, else :func:`min_separation`)
     and the stalled craft (all craft)."""
-    out = {k: columns[k][0] for k in STEP_SCALARS}
+    out = {k: columns[k] for k in STEP_SCALARS}
+    out["s"] = columns["s"][0]
     lat, verr, ekc = np.abs(columns["lat_err"][1:]), columns["formation_err"][1:], np.abs(columns["ekc"][1:])
     n = len(lat)
     for name, x in (("lat", lat), ("verr", verr), ("ekc", ekc)):
@@ -147,7 +150,8 @@ def reduce_step(columns: dict, separation: Separation | None = None) -> dict:
 def reduce_steps(steps: pd.DataFrame) -> pd.DataFrame:
     """:func:`reduce_step` of every step of a whole step table (one row per step)."""
     cols = [c for c in steps.columns]
-    rows = [reduce_step({c: g[c].to_numpy() for c in cols}) for _, g in steps.sort_values(["step", "craft"]).groupby("step")]
+    rows = [reduce_step({c: g[c].iloc[0] if c in PER_STEP_COLUMNS else g[c].to_numpy() for c in cols})
+            for _, g in steps.sort_values(["step", "craft"]).groupby("step")]
     return pd.DataFrame(rows)
 
 

@@ -30,6 +30,10 @@ STEP_COLUMNS = (
     "solve_time", "iterations", "solver_ok", "solver_result", "objective",
     "t_params", "t_solve", "t_extract", "t_step", "mode", "plan", "stalled",
 )
+#: the columns of one value a step (the same in every craft's row): a step's record holds them
+#: once (``hoverform.loop``) and the table repeats them over its craft
+PER_STEP_COLUMNS = ("step", "t", "solve_time", "iterations", "solver_ok", "solver_result", "objective",
+                    "t_params", "t_solve", "t_extract", "t_step", "mode", "plan")
 #: ``solver_result``: converged | unconverged (stopped at its iteration or time limit;
 #: its point is used when feasible) | failed | rescued (an RTI step whose QP failed,
 #: solved as a full NLP) | none (no solve: braking after OFF). ``stalled``: the craft was
