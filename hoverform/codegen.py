@@ -380,9 +380,11 @@ class LaneFunction:
         return [buf[at[i]:at[i + 1]].reshape(n, m) for i, m in enumerate(self._nout)]
 
     @classmethod
-    def make(cls, fn: ca.Function, n: int, shared=(), wait: bool = True, reuse: bool = False) -> "LaneFunction | None":
+    def make(cls, fn: ca.Function, n: int, shared=(), wait: bool = True, reuse: bool = False,
+             fallback: str = "CasADi's map") -> "LaneFunction | None":
         """``fn`` on n blocks in lanes, or None where it has no lanes (Unsupported) or fails to
-        compile; with ``wait`` false, None after starting its compiler (``prepare``)."""
+        compile (warning once that ``fallback`` is used instead); with ``wait`` false, None
+        after starting its compiler (``prepare``)."""
         lanes = min(LANES, 1 << int(math.log2(n)))
         why, serialized = _read(fn)
         if why is not None:
@@ -392,7 +394,7 @@ class LaneFunction:
         key = f"{serialized} {lanes} {sorted(set(shared))} {_EMITTER}"
         parts = min(os.cpu_count() or 1, 1 + fn.n_instructions() // PART)
         lib = _compile(f"{fn.name()}_lanes{lanes}", key, lambda: lanes_source(fn, lanes, shared), LANE_FLAGS,
-                       fallback="CasADi's map", wait=wait, parts=parts)
+                       fallback=fallback, wait=wait, parts=parts)
         return None if lib is None else cls(fn, n, lib, lanes, shared, reuse)
 
     def __call__(self, *inputs) -> list[np.ndarray]:

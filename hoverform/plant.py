@@ -19,8 +19,8 @@ class Plant:
     """n_craft hovercraft; ``step(inputs, dt)`` advances all of them under zero-order hold.
 
     The RK4 sub-steps (``vehicle.rk4_step``) run compiled on all craft at once (``compiled``, the
-    default, for two craft or more: ``rk4_function`` in SIMD lanes, ``codegen.batched``), else
-    in NumPy. The two give the same bits wherever the C library's sine and cosine give NumPy's
+    default, for two craft or more: ``rk4_function`` in SIMD lanes, ``codegen.LaneFunction``), else
+    (and where it does not compile) in NumPy. The two give the same bits wherever the C library's sine and cosine give NumPy's
     (measured on an AVX2 x86-64: the closed loops bit for bit)."""
 
     def __init__(self, vehicle: VehicleParams, state: np.ndarray, substeps: int = 10,
@@ -31,7 +31,8 @@ class Plant:
         self.position_noise = position_noise
         self.rng = np.random.default_rng(seed)
         n = len(self.state)
-        self._rk4 = codegen.batched(rk4_function(), n, shared=(2, 3)) if compiled and n >= 2 else None
+        self._rk4 = (codegen.LaneFunction.make(rk4_function(), n, shared=(2, 3), fallback="NumPy")
+                     if compiled and n >= 2 and codegen.compiler() is not None else None)
         self._params = np.array([getattr(vehicle, k) for k in DYNAMICS_PARAMS], float)
         self._h = (np.nan, None)        # (dt, its sub-step as the compiled step reads it): kept while dt holds
 

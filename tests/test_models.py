@@ -129,9 +129,15 @@ def test_the_compiled_plant_steps_as_numpy_rk4(n, substeps, preset):
     assert not np.allclose(fast.state, x0)      # it moved
 
 
-def test_a_plant_of_one_craft_steps_in_numpy():
+def test_a_plant_of_one_craft_or_without_a_compiler_steps_in_numpy(monkeypatch):
+    from hoverform import codegen
+
     assert Plant(VP, np.zeros((1, 6)))._rk4 is None
     assert Plant(VP, np.zeros((2, 6)))._rk4 is not None
+    monkeypatch.setattr(codegen, "compiler", lambda: None)
+    plant = Plant(VP, np.c_[np.zeros((2, 3)), np.full(2, 0.3), np.zeros((2, 2))])
+    assert plant._rk4 is None
+    assert plant.step(np.array([[1.35, 0.0], [1.35, 0.0]]), 0.2)[0, 0] == pytest.approx(0.06, rel=1e-3)
 
 
 def test_vehicle_validation():
