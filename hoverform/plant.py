@@ -19,9 +19,11 @@ class Plant:
     """n_craft hovercraft; ``step(inputs, dt)`` advances all of them under zero-order hold.
 
     The RK4 sub-steps (``vehicle.rk4_step``) run compiled on all craft at once (``compiled``, the
-    default, for two craft or more: ``rk4_function`` in SIMD lanes, ``codegen.LaneFunction``), else
-    (and where it does not compile) in NumPy. The two give the same bits wherever the C library's sine and cosine give NumPy's
-    (measured on an AVX2 x86-64: the closed loops bit for bit)."""
+    default, for two craft or more: ``rk4_function`` in SIMD lanes, ``codegen.LaneFunction``),
+    else (and where it does not compile) in NumPy. A plant starts its compiler when it is made
+    and waits for it at its first step, so that a first run compiles it beside its first
+    control step. The two give the same bits wherever the C library's sine and cosine give
+    NumPy's (measured on an AVX2 x86-64: the closed loops bit for bit)."""
 
     def __init__(self, vehicle: VehicleParams, state: np.ndarray, substeps: int = 10,
                  position_noise: float = 0.0, seed: int | None = 0, compiled: bool = True):
@@ -31,15 +33,20 @@ class Plant:
         self.position_noise = position_noise
         self.rng = np.random.default_rng(seed)
         n = len(self.state)
-        self._rk4 = (codegen.LaneFunction.make(rk4_function(), n, shared=(2, 3), fallback="NumPy")
-                     if compiled and n >= 2 and codegen.compiler() is not None else None)
+        self._fn = rk4_function() if compiled and n >= 2 and codegen.compiler() is not None else None
+        if self._fn is not None:
+            codegen.prepare(self._fn, n, shared=(2, 3))      # compiled in the background
+        self._rk4 = None    # the compiled sub-step, loaded at the first step
         self._params = np.array([getattr(vehicle, k) for k in DYNAMICS_PARAMS], float)
         self._h = (np.nan, None)        # (dt, its sub-step as the compiled step reads it): kept while dt holds
 
-    @staticmethod
-    def prepare(n: int) -> None:
-        """Start compiling the RK4 sub-step of a plant of n craft, in the background (``codegen.prepare``)."""
-        codegen.prepare(rk4_function(), n, shared=(2, 3))
+    @property
+    def compiled(self) -> bool:
+        """Whether the plant steps compiled (it waits for its compiler, the first time)."""
+        if self._fn is not None:
+            self._rk4 = codegen.LaneFunction.make(self._fn, len(self.state), shared=(2, 3), fallback="NumPy")
+            self._fn = None
+        return self._rk4 is not None
 
     def measure(self) -> np.ndarray:
         """The measured state: x, y of every member with Gaussian noise (m); V_c (craft 0) exact."""
@@ -52,7 +59,7 @@ class Plant:
     def step(self, inputs: np.ndarray, dt: float) -> np.ndarray:
         U = np.array(inputs, float)
         U[self.failed] = 0.0
-        if self._rk4 is not None:
+        if self.compiled:
             if self._h[0] != dt:
                 self._h = (dt, np.array([dt / self.substeps]))     # rk4_step's h
             x = self.state

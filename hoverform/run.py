@@ -203,7 +203,6 @@ def build(run: RunConfig | Checked) -> Setup:
     cfg, path, form, refs = ck.cfg, ck.path, ck.formation, ck.refs
     mpc = cfg.mpc
     n = form.n + 1
-    Plant.prepare(n)        # compiled while the controller's build waits for its own compiles
     if mpc.formulation == "spatial":
         ocp, solver = ck.take_prepared() or (_spatial_ocp(cfg, n), make_solver(cfg.solver))
         ctrl = SpatialMPC(ocp, solver, refs, path, mpc, cfg.vehicle, cfg.solver.max_failures, n_craft=n)

@@ -117,7 +117,7 @@ def test_the_compiled_plant_steps_as_numpy_rk4(n, substeps, preset):
     rng = np.random.default_rng(n)
     x0 = np.c_[rng.normal(size=(n, 2)), rng.uniform(-3, 3, n), rng.uniform(0, 0.4, n), rng.normal(0, 0.05, (n, 2))]
     fast, slow = Plant(vp, x0, substeps), Plant(vp, x0, substeps, compiled=False)
-    assert fast._rk4 is not None and slow._rk4 is None
+    assert fast.compiled and not slow.compiled
     for k in range(6):
         if k == 3:
             fast.fail(1), slow.fail(1)
@@ -132,11 +132,11 @@ def test_the_compiled_plant_steps_as_numpy_rk4(n, substeps, preset):
 def test_a_plant_of_one_craft_or_without_a_compiler_steps_in_numpy(monkeypatch):
     from hoverform import codegen
 
-    assert Plant(VP, np.zeros((1, 6)))._rk4 is None
-    assert Plant(VP, np.zeros((2, 6)))._rk4 is not None
+    assert not Plant(VP, np.zeros((1, 6))).compiled
+    assert Plant(VP, np.zeros((2, 6))).compiled
     monkeypatch.setattr(codegen, "compiler", lambda: None)
     plant = Plant(VP, np.c_[np.zeros((2, 3)), np.full(2, 0.3), np.zeros((2, 2))])
-    assert plant._rk4 is None
+    assert not plant.compiled
     assert plant.step(np.array([[1.35, 0.0], [1.35, 0.0]]), 0.2)[0, 0] == pytest.approx(0.06, rel=1e-3)
 
 
