@@ -16,6 +16,7 @@ from .result import PER_STEP_COLUMNS
 
 BOUND = 0.05  # m, the thesis's formation bound
 KDTREE_ABOVE = 64   # craft: above this, the least separation comes from a k-d tree
+PAIRS_ALL = 2048    # members: up to this, Separation finds its pairs among all pairs (SciPy's import costs more)
 
 
 def vector_error(pos: np.ndarray, psi_c: float, offsets: np.ndarray) -> np.ndarray:
@@ -57,7 +58,9 @@ class Separation:
     (the vector error) |p_i - p_j| >= |r_i - r_j| - e_i - e_j. The pair of nearest slots (r0 apart)
     is within r0 + 2 E (E = max e_k), so no pair whose slots lie more than r0 + 4 E apart can be the
     closest: only those are measured, exactly. With E above r0 / 4 (the pairs kept are those within 2 r0),
-    or for a few craft, it is :func:`min_separation`. The pairs are found on construction (a k-d tree).
+    or for a few craft, it is :func:`min_separation`. The pairs are found on construction: among
+    all pairs up to PAIRS_ALL members (about 20 ms at 1024, where importing SciPy's k-d tree takes 0.17 s),
+    by a k-d tree beyond.
     """
 
     def __init__(self, offsets: np.ndarray):
@@ -66,12 +69,18 @@ class Separation:
         self._pairs = self._slot_pairs() if len(self.offsets) > KDTREE_ABOVE else None
 
     def _slot_pairs(self):
-        from scipy.spatial import cKDTree
-
         r = self.offsets
-        tree = cKDTree(r)
-        r0 = float(tree.query(r, k=2)[0][:, 1].min())
-        ij = tree.query_pairs(2.0 * r0, output_type="ndarray") if r0 > 0 else np.zeros((0, 2), int)
+        if len(r) <= PAIRS_ALL:
+            r0 = math.sqrt(min(float(d2.min()) for _, d2 in _squared_distances(r)))
+            ij = (np.concatenate([np.argwhere(d2 <= 4.0 * r0 * r0) + [i, 0] for i, d2 in _squared_distances(r)])
+                  if r0 > 0 else np.zeros((0, 2), int))
+            ij = ij[ij[:, 0] < ij[:, 1]]
+        else:
+            from scipy.spatial import cKDTree
+
+            tree = cKDTree(r)
+            r0 = float(tree.query(r, k=2)[0][:, 1].min())
+            ij = tree.query_pairs(2.0 * r0, output_type="ndarray") if r0 > 0 else np.zeros((0, 2), int)
         rho = np.linalg.norm(r[ij[:, 0]] - r[ij[:, 1]], axis=1)
         order = np.argsort(rho, kind="stable")
         return r0, ij[order, 0], ij[order, 1], rho[order]
@@ -89,6 +98,17 @@ class Separation:
         i, j, x, y = i[:k], j[:k], pos[:, 0], pos[:, 1]
         dx, dy = x.take(i) - x.take(j), y.take(i) - y.take(j)
         return math.sqrt(float((dx * dx + dy * dy).min()))      # sqrt is monotone: that of the least
+
+
+def _squared_distances(r: np.ndarray, rows: int = 256):
+    """(i, |r[i + a] - r[j]|^2 (m^2), inf where i + a == j) of points r (n, 2), ``rows`` rows at a time."""
+    x, y = r[:, 0], r[:, 1]
+    for i in range(0, len(r), rows):
+        dx, dy = x[i:i + rows, None] - x, y[i:i + rows, None] - y
+        d2 = dx * dx + dy * dy
+        a = np.arange(len(d2))
+        d2[a, a + i] = np.inf
+        yield i, d2
 
 
 def settle_length(s: np.ndarray, err: np.ndarray, bound: float = BOUND) -> float:

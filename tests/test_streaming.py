@@ -244,3 +244,26 @@ def test_least_separation_from_the_slots_measures_only_near_pairs(monkeypatch):
     monkeypatch.setattr(metrics, "min_separation", lambda pos: pytest.fail("k-d tree used"))
     assert sep(pos, err) == pytest.approx(d.min(), rel=1e-12)
     assert len(sep._pairs[1]) < 7 * n          # pairs within 2 spacings only: 6 per member inside the grid
+
+
+@pytest.mark.parametrize("kind", ["grid", "random", "duplicate"])
+def test_the_slot_pairs_among_all_pairs_are_the_k_d_trees(kind, monkeypatch):
+    """Separation's pairs found among all pairs (up to PAIRS_ALL members, no SciPy import) are
+    the k-d tree's: the same least slot distance and the same pairs, ties of a grid included."""
+    rng = np.random.default_rng(3)
+    n = 300
+    if kind == "grid":
+        r = 0.6 * np.stack(np.divmod(np.arange(n), 17), axis=1).astype(float)
+    else:
+        r = rng.uniform(-5, 5, (n, 2))
+        if kind == "duplicate":
+            r[7] = r[200]
+    offsets = np.vstack([[0.0, 0.0], r])
+    r0, i, j, rho = metrics.Separation(offsets)._pairs
+    monkeypatch.setattr(metrics, "PAIRS_ALL", 0)
+    k0, ki, kj, krho = metrics.Separation(offsets)._pairs
+    assert r0 == k0 and (r0 == 0.0) == (kind == "duplicate")
+    assert set(zip(i.tolist(), j.tolist())) == set(zip(ki.tolist(), kj.tolist()))
+    assert np.array_equal(rho, krho) and np.all(np.diff(rho) >= 0)
+    if kind == "grid":
+        assert len(i) > 2 * n       # neighbours, diagonals and the next but one
