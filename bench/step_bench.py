@@ -5,9 +5,10 @@
     python -m bench.step_bench [--cases small,large] [--steps N] [--replay K] [--json FILE]
 
 For each case (``small``: the thesis triangle, nominal, 4 craft; ``large``: the
-scaling grid of 1024 members) it runs our fastest controller (``rti_daqp``)
-in the closed loop, records every solver call (parameters and warm guess),
-and replays the same OCPs through
+scaling grid of 1024 members) it times our fastest controller (``rti_daqp``)
+in the closed loop as a user runs it, runs the same loop again with its solver
+calls recorded (parameters and warm guess; the recording is not timed), and
+replays the same OCPs through
 
 - **floor**: our QP back end alone on the very QPs of our RTI (the same
   linearisation): the compiled equality step, and DAQP where its point fails
@@ -48,6 +49,7 @@ import sys
 import tempfile
 import time
 import warnings
+from dataclasses import replace
 from unittest import mock
 
 import numpy as np
@@ -72,12 +74,15 @@ def _config(case: str, steps: int):
     return RunConfig(**kw)
 
 
-def closed_loop(case: str, steps: int):
-    """(setup, result, calls, setup times): our fastest controller in the closed loop, every
-    solve recorded. Setup: validation with its reference tables made anew (the disk cache
-    pointed at an empty folder), validation again as a later process that finds them on disk
-    (large tables only: ``reference.DISK_MIN``), and the build (OCP + solver). A job's setup
-    is the last two; the build alone when its sweep validated it in-process."""
+def closed_loop(case: str, steps: int, record: int | None = None):
+    """(setup, result, calls, setup times): our fastest controller in the closed loop as a user
+    runs it (timed), then the same loop again on a fresh build with its first ``record`` solves
+    recorded (parameters and warm guess; all of them by default) for the replays, so that the
+    recording is not inside the timed step. The loop is deterministic: the second run's inputs
+    are the first's, bit for bit (checked). Setup: validation with its reference tables made
+    anew (the disk cache pointed at an empty folder), validation again as a later process that
+    finds them on disk (large tables only: ``reference.DISK_MIN``), and the build (OCP +
+    solver). A job's setup is the last two; the build alone when its sweep validated it in-process."""
     from hoverform import reference
     from hoverform.loop import ClosedLoop
     from hoverform.plant import Plant
@@ -97,7 +102,14 @@ def closed_loop(case: str, steps: int):
     refs = checked.refs
     setup_s = {"setup_s": t3 - t1, "setup_tables_s": t1 - t0, "setup_tables_disk_s": t2 - t1,
                "setup_build_s": t3 - t2, "tables_on_disk": len(refs.offsets) * len(refs.sigma) >= reference.DISK_MIN}
-    solver, calls = su.controller.solver, []
+
+    def plant():
+        return Plant(cfg.plant.vehicle(cfg.vehicle), initial_state(su), cfg.plant.substeps, 0.0, 0)
+
+    result = ClosedLoop(su, plant()).run()
+    n = min(steps if record is None else record, result.summary["n_steps"])
+    again = build(replace(checked, cfg=replace(checked.cfg, max_steps=n)))
+    solver, calls = again.controller.solver, []
     inner = solver.solve
 
     def recording(p, x0):
@@ -105,8 +117,10 @@ def closed_loop(case: str, steps: int):
         return inner(p, x0)
 
     solver.solve = recording
-    plant = Plant(cfg.plant.vehicle(cfg.vehicle), initial_state(su), cfg.plant.substeps, 0.0, 0)
-    result = ClosedLoop(su, plant).run()
+    rec = ClosedLoop(again, plant()).run().steps
+    timed = result.steps[result.steps.step < n]
+    if not all(np.array_equal(timed[c].to_numpy(), rec[c].to_numpy()) for c in ("tau1", "tau2")):
+        raise RuntimeError(f"{case}: the recorded run's inputs differ from the timed run's")
     return su, result, calls, setup_s
 
 
@@ -137,8 +151,6 @@ def floor(su, calls: list, replay: int, daqp_alone: bool = False) -> dict:
 def _rti(su, **options):
     """A fresh copy of our RTI (its own QP back end and warm start) on the run's NLP, with
     ``options`` over the run's solver options."""
-    from dataclasses import replace
-
     from hoverform.solvers import make
 
     cfg = su.cfg.solver
@@ -371,7 +383,7 @@ def dompc(su, calls: list, replay: int, craft: int) -> dict:
 
 
 def run_case(case: str, steps: int, replay: int, craft: int) -> dict:
-    su, result, calls, setup_s = closed_loop(case, steps)
+    su, result, calls, setup_s = closed_loop(case, steps, record=replay + 1)
     s, st = result.summary, result.steps
     vc = st[st.craft == 0]
     ours_step = vc.t_step.to_numpy()[1:]
