@@ -91,7 +91,7 @@ class ClosedLoop:
                               key=lambda kv: kv[1].at_s)
         n = len(setup.offsets)
         self.s_guess = setup.refs.start_coords()[0] if sc.initial == "formation" else np.full(n, sc.line_start_s)
-        self.rows = []          # step rows not yet handed to the sink (all of them without one)
+        self.blocks = [StepBlock(n)]    # the step table not yet handed to the sink (all of it without one)
         self.per_step = []      # metrics.reduce_step of every step: the run's figures come from these
         self.separation = metrics.Separation(setup.offsets)
         self.events, self.off_since, self.last_mode, self.last = [], None, None, None
@@ -184,11 +184,15 @@ class ClosedLoop:
     def record(self, data: StepData, plan: Plan | None, t_step: float) -> None:
         stalled = plan.stalled if plan is not None and plan.stalled is not None else np.zeros(len(data.state), bool)
         row = _rows(data, stalled, t_step)
-        self.rows.append(row)
+        block = self.blocks[-1]
+        block.add(row)
         self.per_step.append(metrics.reduce_step(row, self.separation))
         self.last = row
-        if self.sink is not None and len(self.rows) * len(data.state) >= SINK_ROWS:
-            self.flush()
+        if block.full:
+            if self.sink is not None:
+                self.flush()
+            else:
+                self.blocks.append(StepBlock(block.n))
         self.events += data.events
         self.last_mode = data.mode
         if self.observer:
@@ -196,9 +200,10 @@ class ClosedLoop:
 
     def flush(self) -> None:
         """Hand the buffered steps to the sink as one block of columns."""
-        if self.rows:
-            self.sink.write(_columns(self.rows))
-            self.rows = []
+        block = self.blocks[-1]
+        if block.k:
+            self.sink.write(block.columns())
+            self.blocks = [StepBlock(block.n)]
 
     # -- the loop --------------------------------------------------------------------
     def step(self, step: int) -> tuple[str | None, str | None]:
@@ -263,7 +268,9 @@ class ClosedLoop:
     def result(self, status: str, error: str | None, wall: float) -> RunResult:
         """The run's figures (from the per-step rows), its steps (unless streamed) and events."""
         su, cfg, rows = self.su, self.cfg, self.per_step
-        steps = pd.DataFrame(_columns(self.rows) if self.rows else {c: [] for c in STEP_COLUMNS})
+        blocks = [b.columns() for b in self.blocks if b.k]
+        steps = pd.DataFrame({c: np.concatenate([b[c] for b in blocks]) for c in STEP_COLUMNS} if blocks
+                             else {c: [] for c in STEP_COLUMNS})
         per = pd.DataFrame(rows)
         summary = metrics.summarize(per, cfg.mpc.sample_time) if rows else {"n_steps": 0}
         summary.setdefault("min_separation_m", float("nan"))
@@ -332,7 +339,7 @@ def _step_data(su, m: Measured, truth: Truth, inputs, factor, plan: Plan | None,
 
 def _rows(d: StepData, stalled: np.ndarray, t_step: float) -> dict:
     """One step's columns: an array over craft, or one value for the step (``PER_STEP_COLUMNS``,
-    repeated over its craft by :func:`_columns`; ``craft`` and ``virtual`` are made there)."""
+    repeated over its craft by :class:`StepBlock`; ``craft`` and ``virtual`` are made there)."""
     tm = d.timing
     return {
         "step": d.step, "t": d.t,
@@ -351,18 +358,41 @@ def _rows(d: StepData, stalled: np.ndarray, t_step: float) -> dict:
     }
 
 
-def _columns(rows: list) -> dict:
-    """Step rows (:func:`_rows`) as one block of columns, one entry per (step, craft)."""
-    counts = np.array([len(r["s"]) for r in rows])
-    craft = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
-    out = {}
-    for c in STEP_COLUMNS:
-        if c in PER_STEP_COLUMNS:
-            out[c] = np.repeat(np.array([r[c] for r in rows]), counts)
-        elif c == "craft":
-            out[c] = craft
-        elif c == "virtual":
-            out[c] = craft == 0
-        else:
-            out[c] = np.concatenate([r[c] for r in rows])
-    return out
+class StepBlock:
+    """Whole steps of the step table in one block of columns, made for SINK_ROWS (step, craft)
+    rows of n craft and filled step by step: each step's per-craft values are copied in, so no
+    step keeps its own arrays alive (and the controller's next temporaries reuse memory still
+    in the caches: the 4-craft step median 0.256-0.284 -> 0.249-0.259 ms with the rows
+    dropped instead, alternating runs); the one-value columns are held once a step."""
+
+    FLOATS = ("s", "d", "e_psi", "x", "y", "psi", "u", "v", "r", "tau1", "tau2", "d_ref", "u_r", "u_rf",
+              "lat_err", "ekc", "formation_err")
+
+    def __init__(self, n: int):
+        self.n, self.steps, self.k = n, -(-SINK_ROWS // n), 0      # craft, steps it holds, steps in it
+        self.floats = np.empty((len(self.FLOATS), self.steps * n))
+        self.stalled = np.empty(self.steps * n, bool)
+        self.per_step = {c: [] for c in PER_STEP_COLUMNS}
+
+    @property
+    def full(self) -> bool:
+        return self.k == self.steps
+
+    def add(self, row: dict) -> None:
+        """One step's columns (:func:`_rows`)."""
+        a, b = self.k * self.n, (self.k + 1) * self.n
+        for i, c in enumerate(self.FLOATS):
+            self.floats[i, a:b] = row[c]
+        self.stalled[a:b] = row["stalled"]
+        for c, v in self.per_step.items():
+            v.append(row[c])
+        self.k += 1
+
+    def columns(self) -> dict:
+        """The block as columns of its own, one entry per (step, craft)."""
+        m, n = self.k * self.n, self.n
+        craft = np.tile(np.arange(n), self.k)
+        out = {"craft": craft, "virtual": craft == 0, "stalled": self.stalled[:m].copy()}
+        out.update({c: self.floats[i, :m].copy() for i, c in enumerate(self.FLOATS)})
+        out.update({c: np.repeat(np.array(v), n) for c, v in self.per_step.items()})
+        return {c: out[c] for c in STEP_COLUMNS}

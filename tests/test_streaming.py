@@ -41,13 +41,14 @@ def both():
     try:
         sink = ListSink()
         streamed = hoverform.run(_cfg(), sink=sink)
+        blocks = hoverform.run(_cfg())              # in memory, in many blocks
     finally:
         mp.undo()
-    return whole, streamed, sink
+    return whole, streamed, sink, blocks
 
 
 def test_streamed_blocks_are_the_whole_table(both):
-    whole, streamed, sink = both
+    whole, streamed, sink, _ = both
     assert sink.closed and not sink.aborted and len(sink.blocks) > 5
     assert streamed.steps.empty and list(streamed.steps.columns) == list(STEP_COLUMNS)
     got = pd.concat(sink.blocks, ignore_index=True)
@@ -55,10 +56,17 @@ def test_streamed_blocks_are_the_whole_table(both):
     pd.testing.assert_frame_equal(got.drop(columns=drop), whole.steps.drop(columns=drop))
 
 
+def test_a_table_kept_in_many_blocks_is_the_one_of_one_block(both):
+    whole, _, _, blocks = both
+    drop = ["solve_time", "t_params", "t_solve", "t_extract", "t_step"]
+    assert len(whole.steps) > 4 * 40
+    pd.testing.assert_frame_equal(blocks.steps.drop(columns=drop), whole.steps.drop(columns=drop))
+
+
 def test_the_figures_from_per_step_rows_are_those_of_the_whole_table(both):
     """The loop reduces each step as it goes; reducing the whole table afterwards gives the
     same figures (maxima, counts, lengths exactly; means to round-off)."""
-    whole, streamed, _ = both
+    whole, streamed, _, _ = both
     per = metrics.reduce_steps(whole.steps)
     again = metrics.summarize(per, _cfg().mpc.sample_time)
     for key, value in again.items():
