@@ -163,7 +163,7 @@ def reduce_step(columns: dict, separation: Separation | None = None) -> dict:
     out["members"] = n
     pos = np.stack([columns["x"][1:], columns["y"][1:]], axis=1)
     out["min_sep"] = min_separation(pos) if separation is None else separation(pos, verr)
-    out["stalled"] = int(np.sum(columns["stalled"]))
+    out["stalled"] = int(np.count_nonzero(columns["stalled"]))
     return out
 
 

@@ -26,6 +26,16 @@ def test_ekc_zero_in_formation_and_signs():
     assert updater.ekc(pos, OFFS)[1] == pytest.approx(-0.02)
 
 
+@pytest.mark.parametrize("n", [2, 4, 17, 1025])
+def test_ekc_is_the_norms_difference_as_numpy_gives_it(n):
+    """E_kc = |r_k| - |p_k - p_c|, against np.linalg.norm (the same bits with NumPy 2's norm;
+    asserted to rounding, which another NumPy's norm may do differently)."""
+    rng = np.random.default_rng(n)
+    pos, offsets = rng.normal(0, 3, (n, 2)), np.vstack([[0.0, 0.0], rng.normal(0, 2, (n - 1, 2))])
+    want = np.linalg.norm(offsets, axis=1) - np.linalg.norm(pos - pos[0], axis=1)
+    np.testing.assert_allclose(updater.ekc(pos, offsets), want, rtol=1e-15, atol=1e-14)
+
+
 def test_along_track_sees_a_slide_that_ekc_misses():
     pos = OFFS.copy()
     # V2 slides perpendicular to its offset r2 = (-0.1732, 0.3): distance to V_c unchanged to 1st order
