@@ -289,6 +289,28 @@ def test_the_block_inverse_is_the_inverse_and_as_sparse_as_its_blocks():
         _block_inverse(H)
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_the_coupled_groups_are_scipys_connected_components(seed):
+    """``_components`` (NumPy, so that a DAQP run never imports SciPy) groups the variables as
+    SciPy's connected_components does: random sparse graphs, and a chain in shuffled order."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from hoverform.solvers.qp import _components
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 60))
+    A = rng.random((n, n)) < rng.uniform(0.0, 0.08)
+    if seed == 5:                   # one long chain: the labels need n - 1 rounds to spread
+        order = rng.permutation(n)
+        A = np.zeros((n, n), bool)
+        A[order[:-1], order[1:]] = True
+    A = A | A.T | np.eye(n, dtype=bool)
+    mine = _components(A)
+    _, theirs = connected_components(csr_matrix(A), directed=False)
+    assert np.array_equal(mine[:, None] == mine[None, :], theirs[:, None] == theirs[None, :])
+
+
 def test_the_linearisations_call_gives_the_equality_step_and_its_cost_as_the_step_alone():
     """rti_daqp computes the back end's equality step and its model cost in the linearisation's
     own call: the same dz and violation as the step called on the QPs, bit for bit, and the

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import scipy.sparse as sp
 
 from .. import codegen
 from ..errors import ConfigError
@@ -56,8 +55,11 @@ def check_conic(name: str, plugin) -> str:
     return plugin
 
 
-def to_csc(M: ca.DM | ca.Sparsity, values=None) -> sp.csc_matrix:
-    """A CasADi (CCS) matrix or pattern as scipy CSC, with ``values`` in CasADi's nonzero order."""
+def to_csc(M: ca.DM | ca.Sparsity, values=None):
+    """A CasADi (CCS) matrix or pattern as scipy CSC, with ``values`` in CasADi's nonzero order.
+    (SciPy is imported by the sparse back ends that need it: a DAQP run does without it.)"""
+    import scipy.sparse as sp
+
     S = M if isinstance(M, ca.Sparsity) else M.sparsity()
     data = np.asarray(values if values is not None else M.nonzeros(), float)
     return sp.csc_matrix((data, np.asarray(S.row()), np.asarray(S.colind())), shape=(S.size1(), S.size2()))
@@ -196,9 +198,7 @@ class _TooLong(Exception):
 def _block_inverse(H: np.ndarray) -> ca.DM:
     """H^-1 of a symmetric positive definite H, block by block of its coupled variables (as
     sparse as H's blocks are); LinAlgError where a block is not positive definite."""
-    from scipy.sparse.csgraph import connected_components
-
-    _, label = connected_components(sp.csr_matrix(H != 0), directed=False)
+    label = _components(H != 0)
     W = np.zeros_like(H)
     for c in np.unique(label):
         i = np.flatnonzero(label == c)
@@ -206,6 +206,19 @@ def _block_inverse(H: np.ndarray) -> ca.DM:
         W[np.ix_(i, i)] = Linv.T @ Linv
     r, c = np.nonzero(label[:, None] == label[None, :])
     return ca.DM.triplet(r.tolist(), c.tolist(), W[r, c].tolist(), *H.shape)
+
+
+def _components(A: np.ndarray) -> np.ndarray:
+    """Per node of the graph of a symmetric boolean adjacency A (n, n): the least node of its
+    connected component (labels spread to neighbours until none changes; n is a block's
+    variables, a few dozen)."""
+    n = len(A)
+    label = np.arange(n)
+    while True:
+        new = np.minimum(label, np.where(A, label[None, :], n).min(axis=1, initial=n))
+        if np.array_equal(new, label):
+            return label
+        label = new
 
 
 class Daqp(QpBackend):
@@ -333,6 +346,7 @@ class Osqp(QpBackend):
 
     def setup(self, H, J, eq, n):
         import osqp
+        import scipy.sparse as sp
 
         nx = J.size2()
         # A = [I; J]: where J's nonzeros land in A's CSC data, found once
@@ -376,6 +390,7 @@ class Qpsolvers(QpBackend):
 
     def solve(self, q, J, bl, bu, first=None):
         import qpsolvers
+        import scipy.sparse as sp
 
         nz, lo, hi = self.nz, self.clip(bl[0]), self.clip(bu[0])
         M = self.J_probe.copy()
@@ -402,6 +417,7 @@ class Cvxpy(QpBackend):
 
     def setup(self, H, J, eq, n):
         import cvxpy as cp
+        import scipy.sparse as sp
 
         nx, ng = J.size2(), J.size1()
         self.dz, self.q = cp.Variable(nx), cp.Parameter(nx)
