@@ -354,7 +354,7 @@ def _rows(d: StepData, stalled: np.ndarray, t_step: float) -> dict:
         "objective": d.objective, "t_params": tm.get("t_params", 0.0),
         "t_solve": tm.get("t_solve", 0.0), "t_extract": tm.get("t_extract", 0.0),
         "t_step": t_step, "mode": d.mode, "plan": d.plan,
-        "stalled": stalled.copy(),
+        "stalled": stalled,
     }
 
 
