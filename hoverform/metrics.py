@@ -42,13 +42,13 @@ def min_separation(pos: np.ndarray) -> float:
         from scipy.spatial import cKDTree
 
         return float(cKDTree(pos).query(pos, k=2)[0][:, 1].min())
-    best = np.inf
-    for i in range(0, n, 256):                      # chunks keep memory O(256 n)
-        d = np.linalg.norm(pos[i:i + 256, None, :] - pos[None, :, :], axis=-1)
-        idx = np.arange(i, min(i + 256, n))
-        d[np.arange(len(idx)), idx] = np.inf
-        best = min(best, float(d.min()))
-    return best
+    return _least_distance(pos)
+
+
+def _least_distance(pos: np.ndarray) -> float:
+    """The least distance between two rows of pos (n >= 2, 2) over all pairs (sqrt is monotone:
+    that of the least square, np.linalg.norm's bits)."""
+    return math.sqrt(min(float(d2.min()) for _, d2 in _squared_distances(pos)))
 
 
 class Separation:
@@ -71,7 +71,7 @@ class Separation:
     def _slot_pairs(self):
         r = self.offsets
         if len(r) <= PAIRS_ALL:
-            r0 = math.sqrt(min(float(d2.min()) for _, d2 in _squared_distances(r)))
+            r0 = _least_distance(r)
             ij = (np.concatenate([np.argwhere(d2 <= 4.0 * r0 * r0) + [i, 0] for i, d2 in _squared_distances(r)])
                   if r0 > 0 else np.zeros((0, 2), int))
             ij = ij[ij[:, 0] < ij[:, 1]]
@@ -101,7 +101,8 @@ class Separation:
 
 
 def _squared_distances(r: np.ndarray, rows: int = 256):
-    """(i, |r[i + a] - r[j]|^2 (m^2), inf where i + a == j) of points r (n, 2), ``rows`` rows at a time."""
+    """(i, |r[i + a] - r[j]|^2 (m^2), inf where i + a == j) of points r (n, 2), ``rows`` rows at a
+    time: memory O(rows n)."""
     x, y = r[:, 0], r[:, 1]
     for i in range(0, len(r), rows):
         dx, dy = x[i:i + rows, None] - x, y[i:i + rows, None] - y

@@ -37,6 +37,7 @@ import numpy as np
 from .config import UpdaterConfig
 from .errors import ConfigError
 from .formation import slot_gaps
+from .metrics import gap_length
 
 TRACK, SLOW, OFF = "track", "slow", "off"
 
@@ -88,11 +89,9 @@ def behind(gaps: np.ndarray, psi_c: float) -> np.ndarray:
 
 
 def ekc(pos: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """E_kc = |r_k| - |p_k - p_c| for every craft (0 for V_c); pos (n + 1, 2) inertial. The
-    norms as np.linalg.norm's, the same bits at a fifth of its cost (sqrt(x x + y y))."""
-    d = pos - pos[0]
-    r = np.asarray(offsets, dtype=float)
-    return np.sqrt(r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]) - np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    """E_kc = |r_k| - |p_k - p_c| for every craft (0 for V_c); pos (n + 1, 2) inertial (the norms
+    by ``metrics.gap_length``: np.linalg.norm's bits)."""
+    return gap_length(np.asarray(offsets, dtype=float)) - gap_length(pos - pos[0])
 
 
 def safety_error(verr: np.ndarray) -> float:
