@@ -16,6 +16,7 @@ at once, in the lanes of one SIMD vector (GCC's and Clang's vector types;
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import functools
 import hashlib
@@ -92,10 +93,16 @@ def _compile(name: str, key: str, src: Callable[[], str], flags: tuple[str, ...]
         objs = [lib.with_suffix(f".{os.getpid()}.{i}.o") for i in range(parts)] if parts > 1 else []
         jobs = ([[cc, *flags, "-c", f"-DHV_PARTS={parts}", f"-DHV_PART={i}", str(c_file), "-o", str(o)]
                  for i, o in enumerate(objs)] or [[cc, *flags, str(c_file), "-o", str(tmp_lib), "-lm"]])
-        _started[lib] = ([_run(job) for job in jobs], objs, tmp_lib)
+        _started[lib] = ([_run(job) for job in jobs], objs, tmp_lib, cc, flags)
     if not wait:
         return None
-    procs, objs, tmp_lib = _started.pop(lib)
+    return _finish(lib, fallback)
+
+
+def _finish(lib: Path, fallback: str | None) -> Path | None:
+    """Wait for the compilers started for ``lib``, link its parts, and put it in the cache; None
+    where they failed (warned, naming ``fallback``, unless it is None)."""
+    procs, objs, tmp_lib, cc, flags = _started.pop(lib)
     err = _failure(procs)
     if objs:
         if err is None:
@@ -103,13 +110,24 @@ def _compile(name: str, key: str, src: Callable[[], str], flags: tuple[str, ...]
         for o in objs:
             o.unlink(missing_ok=True)
     if err is not None:
-        _warn(f"compiling {lib.with_suffix('.c').name} failed: {err}", fallback)
+        if fallback is not None:
+            _warn(f"compiling {lib.with_suffix('.c').name} failed: {err}", fallback)
         return None
     os.replace(tmp_lib, lib)          # atomic: concurrent jobs never load a half-written library
     return lib
 
 
-_started: dict = {}     # library -> (its compilers' processes, their objects, the file it writes): not yet waited for
+@atexit.register
+def _finish_started() -> None:
+    """At exit, the compiles started but never waited for (a ``prepare`` whose library no one
+    loaded: a plant never stepped, a validation never built) finished into the cache, not left
+    running with their library lost."""
+    for lib in list(_started):
+        _finish(lib, None)
+
+
+#: library -> (its compilers' processes, their objects, the file it writes, compiler, flags): not yet waited for
+_started: dict = {}
 
 
 def _run(cmd: list[str]) -> subprocess.Popen:

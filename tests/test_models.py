@@ -140,6 +140,24 @@ def test_a_plant_of_one_craft_or_without_a_compiler_steps_in_numpy(monkeypatch):
     assert plant.step(np.array([[1.35, 0.0], [1.35, 0.0]]), 0.2)[0, 0] == pytest.approx(0.06, rel=1e-3)
 
 
+def test_a_compile_started_and_never_waited_for_is_finished_into_the_cache_at_exit(tmp_path):
+    """A plant made and never stepped leaves no compiler running: at exit its library is put in
+    the cache (whole, no part files), where the next process finds it."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import numpy as np; from hoverform.plant import Plant; from hoverform.vehicle import VehicleParams; "
+            "Plant(VehicleParams(), np.zeros((3, 6)))")
+    env = {**os.environ, "HOVERFORM_CACHE": str(tmp_path)}
+    run = subprocess.run([sys.executable, "-W", "error::ResourceWarning", "-c", code], env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0 and "ResourceWarning" not in run.stderr, run.stderr
+    files = [p.name for p in tmp_path.rglob("*") if p.is_file()]
+    assert any(f.startswith("rk4_lanes") and f.endswith(".so") for f in files), files
+    assert not any(".tmp." in f or f.endswith(".o") for f in files), files
+
+
 def test_vehicle_validation():
     with pytest.raises(ConfigError, match="vehicle.m"):
         VehicleParams(m=-1.0)
